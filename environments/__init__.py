@@ -1,0 +1,1 @@
+"""Packaged environment files (`<name>.toml`) and motion sequences (`sequences/*.seq.toml`)."""

@@ -1,0 +1,1 @@
+"""mcplan's headless planning library (never imports viser)."""

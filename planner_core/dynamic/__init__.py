@@ -1,0 +1,1 @@
+"""Dynamic stage (paper IV-C)."""

@@ -1,0 +1,1 @@
+"""Kinematic stage (paper IV-B)."""

@@ -1,0 +1,273 @@
+"""Environment TOML → Scene: convex obstacles, contact surfaces, the IRIS domain, seeds and start.
+
+All positions in the world frame (m), z up. Every obstacle is a bounded convex polytope, available
+as H-rep `A x <= b` (unit normals) and V-rep `vertices`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .errors import SpecError
+from .geometry import Polytope, frozen_array
+from .spec import Fields, read_toml
+
+OBSTACLE_KINDS = ("box", "polytope", "mesh")
+#: Heights (m) above the start xy that must be free: the robot stands there.
+START_CLEAR_HEIGHT = (0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A named convex obstacle."""
+
+    name: str
+    kind: str
+    polytope: Polytope
+
+    @property
+    def A(self) -> np.ndarray:
+        return self.polytope.A
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.polytope.b
+
+    @property
+    def vertices(self) -> np.ndarray:
+        return self.polytope.vertices
+
+    def inflated(self, margin: float) -> "Obstacle":
+        return replace(self, polytope=self.polytope.inflated(margin))
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A planar contact patch through `point` with unit outward `normal`."""
+
+    name: str
+    point: np.ndarray
+    normal: np.ndarray
+
+    def distance(self, points) -> np.ndarray:
+        """Signed distance (m) of points above the plane along its normal."""
+        return (np.asarray(points, dtype=float) - self.point) @ self.normal
+
+
+@dataclass(frozen=True, eq=False)
+class Start:
+    """Where the robot stands: base position on the ground (m) and heading about z (rad)."""
+
+    xy: np.ndarray
+    yaw: float
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    name: str
+    description: str
+    path: Path | None
+    domain: Polytope
+    obstacles: tuple[Obstacle, ...]
+    surfaces: tuple[Surface, ...]
+    start: Start
+    seeds: tuple[np.ndarray, ...]
+    margin: float = 0.0
+
+    @property
+    def domain_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) corners of the IRIS domain box."""
+        vertices = self.domain.vertices
+        return vertices.min(axis=0), vertices.max(axis=0)
+
+    def inflated(self, margin: float) -> "Scene":
+        """The same scene with every obstacle grown by `margin` (m); used for per-frame clearance."""
+        if margin < 0:
+            raise ValueError("margin must be non-negative")
+        return replace(
+            self, obstacles=tuple(o.inflated(margin) for o in self.obstacles), margin=self.margin + margin
+        )
+
+    def obstacle_containing(self, point, tol: float = 0.0) -> Obstacle | None:
+        """The first obstacle whose interior holds `point` (deeper than `tol`), else None."""
+        point = np.asarray(point, dtype=float)
+        for obstacle in self.obstacles:
+            if np.all(obstacle.A @ point < obstacle.b - tol):
+                return obstacle
+        return None
+
+    def surface(self, name: str) -> Surface:
+        for surface in self.surfaces:
+            if surface.name == name:
+                return surface
+        raise KeyError(name)
+
+
+def environments_dir() -> Path:
+    return Path(str(resources.files("environments")))
+
+
+def resolve_environment(path_or_name: str | Path, relative_to: Path | None = None) -> Path:
+    """A packaged environment name (`knee_knocker`) or a path (relative to `relative_to`)."""
+    text = str(path_or_name)
+    if not text.endswith(".toml") and "/" not in text:
+        path = environments_dir() / f"{text}.toml"
+        if not path.exists():
+            known = sorted(p.stem for p in environments_dir().glob("*.toml"))
+            raise SpecError(text, "environment", f"no packaged environment of that name (known: {', '.join(known)})")
+        return path
+    path = Path(text)
+    if not path.is_absolute() and relative_to is not None:
+        path = relative_to / path
+    return path
+
+
+def load_scene(path_or_name: str | Path) -> Scene:
+    """Read an environment TOML file (see docs/formats.md) into a validated Scene."""
+    path = resolve_environment(path_or_name)
+    root = Fields(read_toml(path), path)
+    root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds"})
+    domain = read_domain(root.table_of("domain"))
+    obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles"))
+    names = [o.name for o in obstacles]
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise SpecError(path, f"obstacles[{i}].name", f"duplicate obstacle name {name!r}")
+    scene = Scene(
+        name=root.string("name", path.stem),
+        description=root.string("description", ""),
+        path=path,
+        domain=domain,
+        obstacles=obstacles,
+        surfaces=tuple(read_surface(fields) for fields in root.tables("surfaces")),
+        start=read_start(root.table_of("start", {})),
+        seeds=tuple(frozen_array(fields.vector("point", 3)) for fields in root.tables("seeds")),
+    )
+    check_start(scene, root)
+    for i, seed in enumerate(scene.seeds):
+        check_seed(scene, seed, where=path, field=f"seeds[{i}].point")
+    return scene
+
+
+def read_domain(fields: Fields) -> Polytope:
+    fields.reject_unknown({"lower", "upper"})
+    lower, upper = fields.vector("lower", 3), fields.vector("upper", 3)
+    if np.any(upper <= lower):
+        raise fields.error("upper", f"must exceed lower on every axis (lower {lower.tolist()}, upper {upper.tolist()})")
+    return Polytope.box(lower, upper)
+
+
+def read_obstacle(fields: Fields, base: Path) -> Obstacle:
+    name = fields.string("name")
+    kind = fields.string("kind")
+    if kind not in OBSTACLE_KINDS:
+        raise fields.error("kind", f"unknown obstacle kind {kind!r} (expected one of: {', '.join(OBSTACLE_KINDS)})")
+    if kind == "box":
+        fields.reject_unknown({"name", "kind", "center", "size", "rpy"})
+        vertices = box_vertices(fields)
+    elif kind == "polytope":
+        fields.reject_unknown({"name", "kind", "vertices"})
+        vertices = fields.matrix("vertices", 3)
+    else:
+        fields.reject_unknown({"name", "kind", "path", "scale", "position", "rpy"})
+        vertices = mesh_vertices(fields, base)
+    try:
+        polytope = Polytope.from_vertices(vertices)
+    except ValueError as error:
+        field = "vertices" if kind == "polytope" else ("size" if kind == "box" else "path")
+        raise fields.error(field, f"obstacle {name!r}: {error}") from None
+    return Obstacle(name=name, kind=kind, polytope=polytope)
+
+
+def box_vertices(fields: Fields) -> np.ndarray:
+    center = fields.vector("center", 3)
+    size = fields.vector("size", 3)
+    if np.any(size <= 0):
+        raise fields.error("size", f"every extent must be positive, got {size.tolist()}")
+    rotation = Rotation.from_euler("xyz", fields.vector("rpy", 3, [0.0, 0.0, 0.0])).as_matrix()
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return center + (corners * size / 2.0) @ rotation.T
+
+
+def mesh_vertices(fields: Fields, base: Path) -> np.ndarray:
+    import trimesh
+
+    mesh_path = Path(fields.string("path"))
+    if not mesh_path.is_absolute():
+        mesh_path = base / mesh_path
+    if not mesh_path.exists():
+        raise fields.error("path", f"mesh file not found: {mesh_path}")
+    try:
+        mesh = trimesh.load(mesh_path, force="mesh")
+        vertices = np.asarray(mesh.convex_hull.vertices, dtype=float)
+    except Exception as error:  # trimesh raises many types for unreadable files
+        raise fields.error("path", f"cannot read mesh {mesh_path}: {error}") from None
+    scale_value = fields.raw("scale", 1.0)
+    if isinstance(scale_value, list):
+        scale = fields.vector("scale", 3)
+    else:
+        scale = np.full(3, fields.number("scale", 1.0, positive=True))
+    if np.any(scale <= 0):
+        raise fields.error("scale", "must be positive")
+    rotation = Rotation.from_euler("xyz", fields.vector("rpy", 3, [0.0, 0.0, 0.0])).as_matrix()
+    return (vertices * scale) @ rotation.T + fields.vector("position", 3, [0.0, 0.0, 0.0])
+
+
+def read_surface(fields: Fields) -> Surface:
+    fields.reject_unknown({"name", "point", "normal"})
+    normal = fields.vector("normal", 3)
+    norm = np.linalg.norm(normal)
+    if norm < 1e-9:
+        raise fields.error("normal", "must be a non-zero vector")
+    return Surface(
+        name=fields.string("name"),
+        point=frozen_array(fields.vector("point", 3)),
+        normal=frozen_array(normal / norm),
+    )
+
+
+def read_start(fields: Fields) -> Start:
+    fields.reject_unknown({"xy", "yaw"})
+    return Start(xy=frozen_array(fields.vector("xy", 2, [0.0, 0.0])), yaw=fields.number("yaw", 0.0))
+
+
+def check_start(scene: Scene, root: Fields) -> None:
+    """The vertical segment above the start xy (START_CLEAR_HEIGHT) must miss every obstacle."""
+    x, y = scene.start.xy
+    for obstacle in scene.obstacles:
+        low, high = START_CLEAR_HEIGHT
+        A, b = obstacle.A, obstacle.b
+        slack = b - A[:, 0] * x - A[:, 1] * y
+        az = A[:, 2]
+        for a, s in zip(az, slack):
+            if abs(a) < 1e-12:
+                if s <= 0:
+                    break
+            elif a > 0:
+                high = min(high, s / a)
+            else:
+                low = max(low, s / a)
+        else:
+            if high - low > 1e-9:
+                raise SpecError(
+                    root.where, "start.xy",
+                    f"the robot's start {scene.start.xy.tolist()} is inside obstacle {obstacle.name!r}",
+                )
+
+
+def check_seed(scene: Scene, seed: np.ndarray, where, field: str) -> None:
+    """A seed must lie inside the domain and outside every obstacle of `scene`."""
+    if not scene.domain.contains(seed):
+        lower, upper = scene.domain_bounds
+        raise SpecError(
+            where, field, f"seed {np.round(seed, 4).tolist()} is outside the domain {lower.tolist()}..{upper.tolist()}"
+        )
+    obstacle = scene.obstacle_containing(seed)
+    if obstacle is not None:
+        inflated = f" (inflated by {scene.margin:.3f} m)" if scene.margin > 0 else ""
+        raise SpecError(where, field, f"seed {np.round(seed, 4).tolist()} is inside obstacle {obstacle.name!r}{inflated}")

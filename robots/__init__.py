@@ -1,0 +1,1 @@
+"""Robot profiles (`<name>.toml`) and their cached reach polytopes (`<name>.reach.npz`)."""

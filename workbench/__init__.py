@@ -1,0 +1,1 @@
+"""mcplan command line and viser workbench (the only place viser is imported)."""
