@@ -1,0 +1,15 @@
+"""One colour per planned frame, shared by every view (RGB 0–255)."""
+
+FRAME_COLORS = {
+    "T": (231, 76, 60),
+    "LF": (52, 152, 219),
+    "RF": (26, 188, 156),
+    "LK": (155, 89, 182),
+    "RK": (241, 196, 15),
+    "LH": (230, 126, 34),
+    "RH": (46, 204, 113),
+}
+OBSTACLE_COLOR = (140, 140, 150)
+SURFACE_COLOR = (90, 160, 90)
+REGION_COLOR = (90, 200, 255)
+ERROR_COLOR = (220, 30, 30)
