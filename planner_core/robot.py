@@ -334,8 +334,22 @@ def _read_frames(fields: Fields, model: pin.Model) -> dict[str, str]:
 
 
 def _apply_limit_overrides(fields: Fields, model: pin.Model) -> None:
-    """`[limits] torque/velocity = {joint = value}` overrides, then a plausibility check of every joint."""
-    fields.reject_unknown({"torque", "velocity"})
+    """`[limits]` overrides written into the model, then a plausibility check of every joint.
+
+    `position = {joint = [lower, upper]}` (rad), `torque = {joint = value}` (N·m), `velocity = {joint =
+    value}` (rad/s); keys are joint names or shell patterns (fnmatch).
+    """
+    fields.reject_unknown({"position", "torque", "velocity"})
+    positions = fields.table_of("position", {})
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    for pattern in positions.table:
+        low, high = positions.vector(pattern, 2)
+        if not low < high:
+            raise positions.error(pattern, f"lower limit {low} must be below upper limit {high}")
+        for joint in _joints_matching(positions, pattern, pattern, model):
+            index = model.joints[model.getJointId(joint)].idx_q
+            lower[index], upper[index] = low, high
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
     for key, attribute, (low, high), unit in (
         ("torque", "effortLimit", TORQUE_RANGE, "N·m"),
         ("velocity", "velocityLimit", VELOCITY_RANGE, "rad/s"),
