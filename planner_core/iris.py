@@ -195,8 +195,9 @@ def _axis_chord_start(point: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[
 def grow_region(scene: Scene, seed, options: IrisOptions | None = None) -> Region:
     """Grow one IRIS region around `seed` (world frame, m) in `scene`'s domain.
 
+    The region always holds the seed: an alternation whose planes would cut it off is not taken.
     Raises SpecError when the seed is outside the domain, inside an obstacle (inflated by the
-    clearance), or closer to one than the starting ball.
+    clearance), or on one.
     """
     options = options or IrisOptions()
     seed = np.asarray(seed, dtype=float)
@@ -212,8 +213,14 @@ def grow_region(scene: Scene, seed, options: IrisOptions | None = None) -> Regio
 
     C, d = radius * np.eye(3), seed.copy()
     volume = np.linalg.det(C)
+    A = b = None
     for iteration in range(1, options.iterations + 1):
         normals, offsets = separating_planes(C, d, obstacles)
+        if A is not None and len(offsets) and np.any(normals @ seed > offsets):
+            # the ellipsoid drifted so far that the next planes would cut the seed off: keep the
+            # previous region, which holds it (the first one always does)
+            iteration -= 1
+            break
         A = np.vstack([domain_A, normals]) if len(offsets) else domain_A
         b = np.concatenate([domain_b, offsets]) if len(offsets) else domain_b
         C0, d0 = _axis_chord_start(d, A, b) if iteration == 1 else (_scaled_inside(C, d, A, b), d)

@@ -1,1 +1,158 @@
-"""Kinematic stage (paper IV-B)."""
+"""Kinematic stage (paper IV-B): motion sequence → region sequences → OCP (7) → timing → OCP (15).
+
+`plan_kinematic(scene, robot, sequence)` plans from scratch. `KinematicPlanner` does the same but
+keeps what does not change between calls — IRIS regions per (frame, seed) and the compiled CVXPY
+problems per region layout — so that the workbench's live loop re-plans in milliseconds after a
+target or seed moves. While the layout (region sequence and points per segment) is unchanged, the
+time distribution of the first plan is kept and only the Parameters (start and target points) of
+both OCPs change; a new layout rebuilds both problems.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from ..errors import SpecError
+from ..iris import IrisOptions, Region
+from ..reach import reach_polytopes
+from ..scene import Scene
+from ..sequence import FRAMES, MotionSequence, PlannedSequence, plan_targets
+from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
+from .families import explain_infeasibility, solve_problem
+from .layout import Layout, build_layout, frame_legs
+from .polygonal import PolygonalOptions, PolygonalProblem, build_polygonal
+from .regions import FrameRegions
+from .result import BezierPiece, FrameTrajectory, KinematicPlan
+from .timing import distribute_time
+
+__all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "plan_kinematic"]
+
+
+@dataclass(frozen=True)
+class KinematicOptions:
+    iris: IrisOptions = IrisOptions()
+    #: Two regions count as connected when their intersection holds a ball of this radius (m).
+    min_overlap: float = 0.02
+    #: Bridging seeds tried per leg before the region sequencing gives up.
+    bridge_attempts: int = 8
+    polygonal: PolygonalOptions = PolygonalOptions()
+    bezier: BezierOptions = BezierOptions()
+    #: Shortest piece, as a fraction of its segment.
+    min_piece_fraction: float = 0.15
+
+
+@dataclass
+class KinematicPlanner:
+    """Plans repeatedly for one scene and robot, reusing regions and compiled problems."""
+
+    scene: Scene
+    robot: object
+    options: KinematicOptions = field(default_factory=KinematicOptions)
+    _regions: dict = field(default_factory=dict)
+    _compiled: tuple | None = None
+
+    def plan(self, sequence: MotionSequence) -> KinematicPlan:
+        started = time.perf_counter()
+        planned = plan_targets(sequence, self.scene, self.robot)
+        reach = reach_polytopes(self.robot)
+        frame_regions = self.grow_regions(planned)
+        legs = {f: frame_legs(planned, f, frame_regions[f], self.options.bridge_attempts) for f in FRAMES}
+        offsets, regions = {}, []
+        for frame in FRAMES:
+            offsets[frame] = len(regions)
+            regions.extend(frame_regions[frame].regions)
+        layout = build_layout(planned, legs, offsets)
+        iris_done = time.perf_counter()
+
+        key = layout_key(layout, regions, sequence)
+        if self._compiled is None or self._compiled[0] != key:
+            polygonal = build_polygonal(layout, regions, reach, self.robot.knee_foot_length, self.options.polygonal)
+            polygonal_solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
+            paths = polygonal.solution()
+            pieces = distribute_time(sequence, layout, paths, self.options.min_piece_fraction)
+            bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
+            self._compiled = (key, polygonal, bezier)
+        else:
+            _, polygonal, bezier = self._compiled
+            polygonal.layout = layout
+            polygonal.set_known()
+            polygonal_solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
+            bezier.set_known(planned)
+        polygonal_done = time.perf_counter()
+        bezier_solver = self.solve(bezier.problem, "Bézier OCP (15)", bezier.families, bezier.hard, layout)
+        done = time.perf_counter()
+        return assemble_plan(
+            sequence, planned, regions, frame_regions, offsets, bezier,
+            timings={"iris": iris_done - started, "polygonal": polygonal_done - iris_done,
+                     "bezier": done - polygonal_done, "total": done - started},
+            solvers={"polygonal": polygonal_solver, "bezier": bezier_solver},
+            scene=self.scene, robot=self.robot,
+        )
+
+    def solve(self, problem, stage: str, families, hard, layout: Layout) -> str:
+        solver = solve_problem(problem, stage)
+        if solver == "infeasible":
+            raise explain_infeasibility(stage, families, hard, len(layout.points_per_segment))
+        return solver
+
+    def grow_regions(self, planned: PlannedSequence) -> dict[str, FrameRegions]:
+        """Regions of each frame from its default seeds (start, targets) and the extra seeds."""
+        result = {}
+        sequence = planned.sequence
+        for frame in FRAMES:
+            clearance = float(self.robot.clearance[frame])
+            options = IrisOptions(**{**self.options.iris.__dict__, "clearance": clearance})
+            grown = self.scene.inflated(clearance) if clearance > 0 else self.scene
+            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, [])
+            cache = self._regions.setdefault(frame, {})
+            seeds = [planned.start[frame]] + [t[frame] for t in planned.targets if frame in t]
+            for point in seeds:
+                if grown.obstacle_containing(point) is not None:
+                    raise SpecError(sequence.path or "sequence", frame, f"{frame} position {np.round(point, 3).tolist()} is within {clearance} m of an obstacle")
+            seeds += list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]
+            for point in seeds:
+                key = tuple(np.round(point, 9))
+                if key in cache:
+                    regions.regions.append(cache[key])
+                    continue
+                before = len(regions.regions)
+                regions.add_seed(np.asarray(point, dtype=float))
+                if len(regions.regions) > before:
+                    cache[key] = regions.regions[-1]
+            result[frame] = regions
+        return result
+
+
+def layout_key(layout: Layout, regions: list[Region], sequence: MotionSequence) -> tuple:
+    """What the compiled problems depend on besides their Parameters."""
+    return (
+        layout.points_per_segment,
+        tuple(layout.frames[f].edge_regions for f in FRAMES),
+        tuple(id(r) for r in regions),
+        tuple((s.duration, tuple(sorted(s.motion)), tuple(sorted(s.free))) for s in sequence.segments),
+    )
+
+
+def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: BezierProblem, timings, solvers, scene, robot) -> KinematicPlan:
+    trajectories = {}
+    for frame in FRAMES:
+        pieces = tuple(
+            BezierPiece(t0=p.t0, t1=p.t1, region=p.region, control_points=bezier.control_points(frame, k))
+            for k, p in enumerate(bezier.pieces[frame])
+        )
+        trajectories[frame] = FrameTrajectory(frame, pieces)
+    return KinematicPlan(
+        robot=robot.name, environment=scene.name, sequence=sequence, planned=planned, regions=tuple(regions),
+        frame_regions=MappingProxyType({f: tuple(range(offsets[f], offsets[f] + len(frame_regions[f].regions))) for f in FRAMES}),
+        trajectories=MappingProxyType(trajectories), timings_s=MappingProxyType(timings),
+        solvers=MappingProxyType(solvers),
+    )
+
+
+def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> KinematicPlan:
+    """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning)."""
+    return KinematicPlanner(scene, robot, options or KinematicOptions()).plan(sequence)

@@ -1,0 +1,125 @@
+"""Seeds and IRIS regions per planned frame, grown until every leg of the frame's path connects.
+
+Each frame's regions are grown against the scene inflated by that frame's clearance radius, from
+its start position, each of its targets, the scene's seeds and the sequence's seeds. When the
+regions around two consecutive known positions of a frame are not connected through regions that
+overlap by at least `min_overlap`, seeds are added between them in free space (as the paper does)
+and the search is retried.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InfeasibleError, SpecError, Violation
+from ..iris import IrisOptions, Region, grow_region, region_graph
+from ..scene import Scene
+
+#: Vertical (m) and lateral (m) offsets tried, in this order, for bridging seeds between two points.
+BRIDGE_LIFTS = (0.0, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0)
+BRIDGE_FRACTIONS = (0.5, 0.35, 0.65, 0.2, 0.8)
+
+
+@dataclass
+class FrameRegions:
+    """Regions of one frame (mutable while growing; frozen into the plan as region ids)."""
+
+    frame: str
+    scene: Scene                     # the scene; IRIS inflates it by options.clearance
+    options: IrisOptions
+    min_overlap: float
+    regions: list[Region]
+
+    def add_seed(self, point: np.ndarray) -> bool:
+        """Grow a region at `point` unless it is already deep inside one; False if it is not free."""
+        if any(np.all(r.A @ point <= r.b - self.min_overlap) for r in self.regions):
+            return True
+        try:
+            self.regions.append(grow_region(self.scene, point, self.options))
+        except SpecError:
+            return False
+        return True
+
+    def containing(self, point: np.ndarray) -> list[int]:
+        return [i for i, r in enumerate(self.regions) if np.all(r.A @ point <= r.b + 1e-9)]
+
+
+def shortest_region_path(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray) -> list[int] | None:
+    """Dijkstra over the frame's region graph from a region holding `start` to one holding `goal`.
+
+    Nodes are regions; moving from region i to j costs the distance between their Chebyshev centres
+    through the centre of their overlap, plus a small toll per transition (prefer fewer regions).
+    """
+    regions = frame_regions.regions
+    sources, goals = frame_regions.containing(start), set(frame_regions.containing(goal))
+    if not sources or not goals:
+        return None
+    graph = region_graph(regions, min_depth=frame_regions.min_overlap)
+    centres = [r.chebyshev_center for r in regions]
+    toll = 0.05
+    best = {i: float(np.linalg.norm(centres[i] - start)) for i in sources}
+    previous: dict[int, int] = {}
+    heap = [(cost, i) for i, cost in best.items()]
+    heapq.heapify(heap)
+    done = set()
+    while heap:
+        cost, i = heapq.heappop(heap)
+        if i in done:
+            continue
+        done.add(i)
+        if i in goals:
+            path = [i]
+            while path[-1] in previous:
+                path.append(previous[path[-1]])
+            return path[::-1]
+        for j in graph.neighbours(i):
+            portal = overlap_centre(regions[i], regions[j])
+            step = np.linalg.norm(portal - centres[i]) + np.linalg.norm(centres[j] - portal) + toll
+            if cost + step < best.get(j, np.inf):
+                best[j] = cost + step
+                previous[j] = i
+                heapq.heappush(heap, (cost + step, j))
+    return None
+
+
+def overlap_centre(a: Region, b: Region) -> np.ndarray:
+    from ..geometry import chebyshev_ball
+
+    centre, _ = chebyshev_ball(np.vstack([a.A, b.A]), np.concatenate([a.b, b.b]))
+    return centre
+
+
+def connect(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray, attempts: int, segment: int) -> list[int]:
+    """Region path from start to goal, adding bridging seeds between them until one exists."""
+    path = shortest_region_path(frame_regions, start, goal)
+    tried = 0
+    candidates = bridge_candidates(frame_regions.scene, start, goal)
+    while path is None and tried < attempts and candidates:
+        point = candidates.pop(0)
+        if frame_regions.add_seed(point):
+            tried += 1
+            path = shortest_region_path(frame_regions, start, goal)
+    if path is None:
+        raise InfeasibleError(
+            "region sequencing",
+            (Violation(segment=segment, frame=frame_regions.frame, family="no collision-free region path from "
+                       f"{np.round(start, 3).tolist()} to {np.round(goal, 3).tolist()}", amount=float(np.linalg.norm(goal - start))),),
+        )
+    return path
+
+
+def bridge_candidates(scene: Scene, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """Free points between start and goal: on the segment first, then lifted above it."""
+    lower, upper = scene.domain_bounds
+    points = []
+    for lift in BRIDGE_LIFTS:
+        for fraction in BRIDGE_FRACTIONS:
+            point = start + fraction * (goal - start)
+            point = point + np.array([0.0, 0.0, lift])
+            point = np.clip(point, lower + 1e-3, upper - 1e-3)
+            if scene.obstacle_containing(point) is None:
+                points.append(point)
+    return points
