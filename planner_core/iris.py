@@ -256,17 +256,29 @@ class RegionGraph:
         return self.depth.get((min(i, j), max(i, j)), -np.inf)
 
 
-def region_graph(regions, min_depth: float = 0.0) -> RegionGraph:
-    """Pairwise intersections of `regions` (exact LPs, after a bounding-box pre-test)."""
-    boxes = [(r.vertices.min(axis=0), r.vertices.max(axis=0)) if len(r.vertices) else None for r in regions]
+def overlap_ball(a: Region, b: Region) -> tuple[np.ndarray, float]:
+    """Chebyshev centre and radius (m) of a ∩ b; radius < 0 when they are disjoint."""
+    lower = np.maximum(a.vertices.min(axis=0), b.vertices.min(axis=0))
+    upper = np.minimum(a.vertices.max(axis=0), b.vertices.max(axis=0))
+    if np.any(lower > upper + 1e-9):  # bounding boxes apart: no LP needed
+        return 0.5 * (lower + upper), -np.inf
+    return chebyshev_ball(np.vstack([a.A, b.A]), np.concatenate([a.b, b.b]))
+
+
+def region_graph(regions, min_depth: float = 0.0, memo: dict | None = None) -> RegionGraph:
+    """Pairwise intersections of `regions` (exact LPs, after a bounding-box pre-test).
+
+    `memo` maps (id(a), id(b)) to overlap_ball results, so a caller that keeps its Region objects
+    (the live planner) pays each LP once.
+    """
+    memo = {} if memo is None else memo
     depth = {}
     for i in range(len(regions)):
         for j in range(i + 1, len(regions)):
-            if boxes[i] is None or boxes[j] is None:
-                continue
-            if np.any(boxes[i][0] > boxes[j][1] + 1e-9) or np.any(boxes[j][0] > boxes[i][1] + 1e-9):
-                continue
-            _, radius = chebyshev_ball(np.vstack([regions[i].A, regions[j].A]), np.concatenate([regions[i].b, regions[j].b]))
+            key = (id(regions[i]), id(regions[j]))
+            if key not in memo:
+                memo[key] = overlap_ball(regions[i], regions[j])
+            radius = memo[key][1]
             if radius > min_depth:
                 depth[(i, j)] = radius
     return RegionGraph(size=len(regions), depth=depth, min_depth=min_depth)

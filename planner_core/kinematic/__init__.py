@@ -107,22 +107,16 @@ class KinematicPlanner:
             clearance = float(self.robot.clearance[frame])
             options = IrisOptions(**{**self.options.iris.__dict__, "clearance": clearance})
             grown = self.scene.inflated(clearance) if clearance > 0 else self.scene
-            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, [])
-            cache = self._regions.setdefault(frame, {})
+            cache = self._regions.setdefault(frame, ({}, {}))
+            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1])
             seeds = [planned.start[frame]] + [t[frame] for t in planned.targets if frame in t]
             for point in seeds:
                 if grown.obstacle_containing(point) is not None:
                     raise SpecError(sequence.path or "sequence", frame, f"{frame} position {np.round(point, 3).tolist()} is within {clearance} m of an obstacle")
             seeds += list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]
+            seeds += [point for point in cache[0] if point not in map(lambda p: tuple(np.round(p, 9)), seeds)]
             for point in seeds:
-                key = tuple(np.round(point, 9))
-                if key in cache:
-                    regions.regions.append(cache[key])
-                    continue
-                before = len(regions.regions)
                 regions.add_seed(np.asarray(point, dtype=float))
-                if len(regions.regions) > before:
-                    cache[key] = regions.regions[-1]
             result[frame] = regions
         return result
 

@@ -17,7 +17,9 @@ restricting a Bézier piece to a sub-interval is a linear map of its control poi
 subdivision, `bezier.restriction_matrix`). So on each such interval the difference x_f − x_T is
 itself a Bézier curve whose control points are linear in the decision variables, and requiring
 those control points to satisfy H_f p <= d_f (resp. ||p|| <= l) keeps the whole difference curve
-inside the polytope (resp. ball) by the convex hull property. Pairing control points by index across
+inside the polytope (resp. ball) by the convex hull property. The difference control points are
+auxiliary variables tied by equalities: each polytope row then touches 3 variables instead of 48,
+which keeps Clarabel's KKT system sparse. Pairing control points by index across
 pieces of different durations — as a naive formulation does — constrains nothing meaningful.
 """
 
@@ -149,8 +151,10 @@ def build_bezier(
                          [chain[r // n1].segment for r in rows])
         if frame != "T":
             S_f, S_T, segments = breakpoint_restrictions(chain, pieces["T"], order)
+            relative = cp.Variable((S_f.shape[0], 3), name=f"relative_{frame}")
+            hard.append(relative == S_f @ Y - S_T @ control["T"])
             polytope = reach[frame]
-            families.add("reach", frame, "linear", (S_f @ Y - S_T @ control["T"]) @ polytope.A.T, polytope.b[None, :], segments)
+            families.add("reach", frame, "linear", relative @ polytope.A.T, polytope.b[None, :], segments)
         C = continuity_matrix(chain, order)
         if C.shape[0]:
             hard.append(C @ Y == 0)
@@ -181,7 +185,9 @@ def build_bezier(
 
     for knee, foot in FOOT_OF.items():
         S_F, S_K, segments = breakpoint_restrictions(pieces[foot], pieces[knee], order)
-        families.add("rigid link", foot, "norm", S_F @ control[foot] - S_K @ control[knee], link_length[foot], segments)
+        link = cp.Variable((S_F.shape[0], 3), name=f"link_{foot}")
+        hard.append(link == S_F @ control[foot] - S_K @ control[knee])
+        families.add("rigid link", foot, "norm", link, link_length[foot], segments)
 
     cost = sum(cp.sum_squares(jerk_factor(pieces[f], order, options.derivative_weights) @ control[f]) for f in FRAMES)
     problem = cp.Problem(cp.Minimize(cost), families.strict() + hard)

@@ -10,12 +10,12 @@ and the search is retried.
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InfeasibleError, SpecError, Violation
-from ..iris import IrisOptions, Region, grow_region, region_graph
+from ..iris import IrisOptions, Region, grow_region, overlap_ball, region_graph
 from ..scene import Scene
 
 #: Vertical (m) and lateral (m) offsets tried, in this order, for bridging seeds between two points.
@@ -25,23 +25,44 @@ BRIDGE_FRACTIONS = (0.5, 0.35, 0.65, 0.2, 0.8)
 
 @dataclass
 class FrameRegions:
-    """Regions of one frame (mutable while growing; frozen into the plan as region ids)."""
+    """Regions of one frame (mutable while growing; frozen into the plan as region ids).
+
+    `grown` caches regions by seed and `overlaps` the pairwise overlap LPs, both kept by the
+    planner across re-plans so that only moved seeds regrow.
+    """
 
     frame: str
     scene: Scene                     # the scene; IRIS inflates it by options.clearance
     options: IrisOptions
     min_overlap: float
-    regions: list[Region]
+    regions: list[Region] = field(default_factory=list)
+    grown: dict = field(default_factory=dict)
+    overlaps: dict = field(default_factory=dict)
 
     def add_seed(self, point: np.ndarray) -> bool:
         """Grow a region at `point` unless it is already deep inside one; False if it is not free."""
+        point = np.asarray(point, dtype=float)
         if any(np.all(r.A @ point <= r.b - self.min_overlap) for r in self.regions):
             return True
-        try:
-            self.regions.append(grow_region(self.scene, point, self.options))
-        except SpecError:
-            return False
+        key = tuple(np.round(point, 9))
+        if key not in self.grown:
+            try:
+                self.grown[key] = grow_region(self.scene, point, self.options)
+            except SpecError:
+                return False
+        if all(region is not self.grown[key] for region in self.regions):
+            self.regions.append(self.grown[key])
         return True
+
+    def graph(self):
+        return region_graph(self.regions, min_depth=self.min_overlap, memo=self.overlaps)
+
+    def overlap_centre(self, i: int, j: int) -> np.ndarray:
+        a, b = self.regions[min(i, j)], self.regions[max(i, j)]
+        key = (id(a), id(b))
+        if key not in self.overlaps:
+            self.overlaps[key] = overlap_ball(a, b)
+        return self.overlaps[key][0]
 
     def containing(self, point: np.ndarray) -> list[int]:
         return [i for i, r in enumerate(self.regions) if np.all(r.A @ point <= r.b + 1e-9)]
@@ -57,7 +78,7 @@ def shortest_region_path(frame_regions: FrameRegions, start: np.ndarray, goal: n
     sources, goals = frame_regions.containing(start), set(frame_regions.containing(goal))
     if not sources or not goals:
         return None
-    graph = region_graph(regions, min_depth=frame_regions.min_overlap)
+    graph = frame_regions.graph()
     centres = [r.chebyshev_center for r in regions]
     toll = 0.05
     best = {i: float(np.linalg.norm(centres[i] - start)) for i in sources}
@@ -76,20 +97,13 @@ def shortest_region_path(frame_regions: FrameRegions, start: np.ndarray, goal: n
                 path.append(previous[path[-1]])
             return path[::-1]
         for j in graph.neighbours(i):
-            portal = overlap_centre(regions[i], regions[j])
+            portal = frame_regions.overlap_centre(i, j)
             step = np.linalg.norm(portal - centres[i]) + np.linalg.norm(centres[j] - portal) + toll
             if cost + step < best.get(j, np.inf):
                 best[j] = cost + step
                 previous[j] = i
                 heapq.heappush(heap, (cost + step, j))
     return None
-
-
-def overlap_centre(a: Region, b: Region) -> np.ndarray:
-    from ..geometry import chebyshev_ball
-
-    centre, _ = chebyshev_ball(np.vstack([a.A, b.A]), np.concatenate([a.b, b.b]))
-    return centre
 
 
 def connect(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray, attempts: int, segment: int) -> list[int]:
