@@ -157,13 +157,11 @@ class Polytope:
         return Polytope(np.vstack([self.A, other.A]), np.concatenate([self.b, other.b]))
 
 
-def merge_coplanar(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+def merge_coplanar(A: np.ndarray, b: np.ndarray, decimals: int = 9) -> tuple[np.ndarray, np.ndarray]:
     """Drop repeated half-spaces (qhull returns one per triangle of a flat face)."""
     A, b = normalize_halfspaces(A, b)
-    keep: list[int] = []
-    for i in range(len(b)):
-        if not any(np.allclose(A[i], A[j], atol=tol) and abs(b[i] - b[j]) < tol for j in keep):
-            keep.append(i)
+    _, keep = np.unique(np.round(np.hstack([A, b[:, None]]), decimals), axis=0, return_index=True)
+    keep = np.sort(keep)
     return A[keep], b[keep]
 
 

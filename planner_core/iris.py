@@ -38,6 +38,15 @@ class IrisOptions:
     #: Duality gap of the ellipsoids of intermediate alternations (only steer the next planes).
     step_gap: float = 1e-3
 
+    def __post_init__(self):
+        if self.iterations < 1:
+            raise ValueError(f"IrisOptions.iterations must be at least 1, got {self.iterations}")
+        for name in ("relative_growth", "initial_radius", "ellipsoid_gap", "step_gap"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"IrisOptions.{name} must be positive, got {getattr(self, name)}")
+        if not self.clearance >= 0:
+            raise ValueError(f"IrisOptions.clearance must be non-negative, got {self.clearance}")
+
 
 @dataclass(frozen=True, eq=False)
 class Region:
@@ -205,7 +214,10 @@ def grow_region(scene: Scene, seed, options: IrisOptions | None = None) -> Regio
     check_seed(grown, seed, where="grow_region", field="seed")
     obstacles = _obstacle_set(grown)
     domain_A, domain_b = grown.domain.A, grown.domain.b
-    radius = min(options.initial_radius, 0.5 * float(np.min(domain_b - domain_A @ seed)))
+    room = float(np.min(domain_b - domain_A @ seed))
+    if room < 1e-6:
+        raise SpecError("grow_region", "seed", f"seed {np.round(seed, 4).tolist()} lies on the domain boundary: move it inside")
+    radius = min(options.initial_radius, 0.5 * room)
     distance, nearest = _seed_clearance(seed, obstacles)
     if distance < 1e-6:
         raise SpecError("grow_region", "seed", f"seed {np.round(seed, 4).tolist()} lies on obstacle {nearest!r}")

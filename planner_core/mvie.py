@@ -210,4 +210,6 @@ def inscribed_ellipsoid(
         mu = max(mu * MU_FACTOR, final_mu)
     if not np.isfinite(barrier.value(x, mu)):
         raise ArithmeticError("MVIE iterate left the feasible set (numerical breakdown)")
+    if not last:
+        raise ArithmeticError(f"MVIE did not reach gap {gap} in {max_newton} Newton steps (is the polytope bounded?)")
     return MvieResult(C=sym_from_vec(x[:6]), d=x[6:].copy(), gap=barrier.parameter * mu, newton_steps=steps)

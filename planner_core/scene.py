@@ -146,7 +146,7 @@ def load_scene(path_or_name: str | Path) -> Scene:
         obstacles=obstacles,
         surfaces=tuple(read_surface(fields) for fields in root.tables("surfaces")),
         start=read_start(root.table_of("start", {})),
-        seeds=tuple(frozen_array(fields.vector("point", 3)) for fields in root.tables("seeds")),
+        seeds=tuple(read_seed(fields) for fields in root.tables("seeds")),
     )
     check_start(scene, root)
     for i, seed in enumerate(scene.seeds):
@@ -216,6 +216,11 @@ def mesh_vertices(fields: Fields, base: Path) -> np.ndarray:
         raise fields.error("scale", "must be positive")
     rotation = Rotation.from_euler("xyz", fields.vector("rpy", 3, [0.0, 0.0, 0.0])).as_matrix()
     return (vertices * scale) @ rotation.T + fields.vector("position", 3, [0.0, 0.0, 0.0])
+
+
+def read_seed(fields: Fields) -> np.ndarray:
+    fields.reject_unknown({"point"})
+    return frozen_array(fields.vector("point", 3))
 
 
 def read_surface(fields: Fields) -> Surface:
