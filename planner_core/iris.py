@@ -21,6 +21,12 @@ from .mvie import barrier_weight, inscribed_ellipsoid
 from .scene import Scene, check_seed
 
 
+#: MVIE warm starts: the previous ellipsoid scaled to START_SCALE of the room to the nearest plane
+#: (well inside, so that Newton is not throttled by the barrier), first barrier weight.
+START_SCALE = 0.85
+STEP_START_WEIGHT = 1e-2
+
+
 @dataclass(frozen=True)
 class IrisOptions:
     """Settings of one IRIS run (defaults follow Drake's IrisOptions where they overlap)."""
@@ -183,7 +189,7 @@ def _scaled_inside(C: np.ndarray, d: np.ndarray, A: np.ndarray, b: np.ndarray) -
     """
     reach = np.linalg.norm(A @ C, axis=1)
     room = b - A @ d
-    return C * (0.95 * float(np.min(room / reach)))
+    return C * (START_SCALE * float(np.min(room / reach)))
 
 
 def _axis_chord_start(point: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -236,8 +242,9 @@ def grow_region(scene: Scene, seed, options: IrisOptions | None = None) -> Regio
         A = np.vstack([domain_A, normals]) if len(offsets) else domain_A
         b = np.concatenate([domain_b, offsets]) if len(offsets) else domain_b
         C0, d0 = _axis_chord_start(d, A, b) if iteration == 1 else (_scaled_inside(C, d, A, b), d)
-        # one centring straight at the weight of step_gap: these ellipsoids only steer the planes
-        result = inscribed_ellipsoid(A, b, C0, d0, gap=options.step_gap, start_mu=barrier_weight(options.step_gap, len(b)))
+        # to step_gap only (these ellipsoids just steer the next planes), from a moderate barrier
+        # weight: starting at the final weight from an uncentred point costs hundreds of steps
+        result = inscribed_ellipsoid(A, b, C0, d0, gap=options.step_gap, start_mu=STEP_START_WEIGHT)
         C, d = result.C, result.d
         new_volume = np.linalg.det(C)
         growth = new_volume / volume - 1.0

@@ -265,14 +265,14 @@ def check_start(scene: Scene, root: Fields) -> None:
                 )
 
 
-def check_seed(scene: Scene, seed: np.ndarray, where, field: str) -> None:
-    """A seed must lie inside the domain and outside every obstacle of `scene`."""
+def check_seed(scene: Scene, seed: np.ndarray, where, field: str, what: str = "seed") -> None:
+    """A seed (or target: `what`) must lie inside the domain and outside every obstacle of `scene`."""
     if not scene.domain.contains(seed):
         lower, upper = scene.domain_bounds
         raise SpecError(
-            where, field, f"seed {np.round(seed, 4).tolist()} is outside the domain {lower.tolist()}..{upper.tolist()}"
+            where, field, f"{what} {np.round(seed, 4).tolist()} is outside the domain {lower.tolist()}..{upper.tolist()}"
         )
     obstacle = scene.obstacle_containing(seed)
     if obstacle is not None:
         inflated = f" (inflated by {scene.margin:.3f} m)" if scene.margin > 0 else ""
-        raise SpecError(where, field, f"seed {np.round(seed, 4).tolist()} is inside obstacle {obstacle.name!r}{inflated}")
+        raise SpecError(where, field, f"{what} {np.round(seed, 4).tolist()} is inside obstacle {obstacle.name!r}{inflated}")

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import SpecError
 from .geometry import frozen_array
-from .scene import Scene, Surface, check_seed, load_scene, resolve_environment
+from .scene import Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
 FRAMES = ("T", "LF", "RF", "LK", "RK", "LH", "RH")
@@ -64,6 +64,12 @@ class MotionSequence:
     segments: tuple[Segment, ...]
     seeds: tuple[SeedSpec, ...]
     path: Path | None = None
+    #: Where the robot stands at t = 0 when the sequence overrides the environment's [start].
+    start: Start | None = None
+
+    def start_in(self, scene: Scene) -> Start:
+        """The robot's start: the sequence's own, else the environment's."""
+        return self.start if self.start is not None else scene.start
 
     @property
     def times(self) -> np.ndarray:
@@ -83,8 +89,16 @@ def resolve_robot_reference(reference: str, relative_to: Path | None) -> str:
 
 def parse_sequence(path: Path) -> MotionSequence:
     """Read and check the file's own structure (no scene or robot needed)."""
-    root = Fields(read_toml(path), path)
-    root.reject_unknown({"robot", "environment", "segments", "seeds", "name", "description"})
+    path = Path(path)
+    return sequence_from_table(read_toml(path), path)
+
+
+def sequence_from_table(table: dict, path: Path) -> MotionSequence:
+    """A MotionSequence from the TOML table of a `*.seq.toml` (or its JSON copy in a plan);
+    `path` names the source in errors and anchors relative robot/environment paths."""
+    path = Path(path)
+    root = Fields(table, path)
+    root.reject_unknown({"robot", "environment", "segments", "seeds", "start", "name", "description"})
     segments = tuple(read_segment(fields) for fields in root.tables("segments"))
     if not segments:
         raise root.error("segments", "a sequence needs at least one [[segments]] table")
@@ -102,6 +116,7 @@ def parse_sequence(path: Path) -> MotionSequence:
         segments=segments,
         seeds=tuple(seeds),
         path=path,
+        start=read_start(root.table_of("start")) if root.has("start") else None,
     )
 
 
@@ -148,6 +163,28 @@ def read_segment(fields: Fields) -> Segment:
     return Segment(duration=duration, motion=MappingProxyType(motion), free=frozenset(free), normals=MappingProxyType(normals))
 
 
+def sequence_to_table(sequence: MotionSequence) -> dict:
+    """The TOML/JSON table of a sequence (inverse of sequence_from_table for packaged names)."""
+    table: dict = {"robot": sequence.robot, "environment": sequence.environment}
+    if sequence.start is not None:
+        table["start"] = {"xy": sequence.start.xy.tolist(), "yaw": float(sequence.start.yaw)}
+    table["segments"] = []
+    for segment in sequence.segments:
+        entry: dict = {"duration": float(segment.duration)}
+        entry["motion"] = {f: (v if isinstance(v, str) else np.asarray(v).tolist()) for f, v in segment.motion.items()}
+        if segment.free:
+            entry["free"] = sorted(segment.free, key=FRAMES.index)
+        if segment.normals:
+            entry["normals"] = {f: np.asarray(v).tolist() for f, v in segment.normals.items()}
+        table["segments"].append(entry)
+    if sequence.seeds:
+        table["seeds"] = [
+            {"point": seed.point.tolist(), **({"frames": sorted(seed.frames, key=FRAMES.index)} if seed.frames else {})}
+            for seed in sequence.seeds
+        ]
+    return table
+
+
 def nearest_surface(scene: Scene, point: np.ndarray) -> tuple[Surface | None, float]:
     """The surface plane closest to `point` and the unsigned distance (m) to it."""
     best, distance = None, np.inf
@@ -177,7 +214,7 @@ class PlannedSequence:
 def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequence:
     """Resolve targets (sole → ankle, auto knees), contacts and approach normals; validate them."""
     where = sequence.path or "sequence"
-    start = robot.standing_frame_positions(scene.start)
+    start = robot.standing_frame_positions(sequence.start_in(scene))
     standing_knee_offset = {knee: start[knee] - start[foot] for knee, foot in FOOT_OF.items()}
     position = dict(start)
     surface_of: dict[str, Surface | None] = {f: (scene_ground(scene, start[f], robot, f) if f in FEET else None) for f in FRAMES}
@@ -239,10 +276,7 @@ def scene_ground(scene: Scene, ankle: np.ndarray, robot, foot: str) -> Surface |
 def check_target(scene: Scene, robot, target: np.ndarray, where, field: str, frame: str) -> None:
     """Inside the domain and outside every obstacle inflated by the frame's clearance."""
     grown = scene.inflated(robot.clearance[frame]) if robot.clearance[frame] > 0 else scene
-    try:
-        check_seed(grown, target, where=where, field=field)
-    except SpecError as error:
-        raise SpecError(where, field, f"{frame} target: {error.problem}") from None
+    check_seed(grown, target, where=where, field=field, what=f"{frame} target")
 
 
 def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> MotionSequence:

@@ -21,6 +21,17 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
     serve.set_defaults(handler=run_serve)
 
+    plan = commands.add_parser("plan", help="plan a motion sequence headless and print a stage table")
+    plan.add_argument("sequence", help="*.seq.toml file")
+    plan.add_argument("--out", default=None, help="write the plan JSON here")
+    plan.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
+    plan.set_defaults(handler=run_plan)
+
+    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails")
+    check.add_argument("plan", help="plan JSON written by `mcplan plan` or the workbench")
+    check.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
+    check.set_defaults(handler=run_check)
+
     reach = commands.add_parser("reach", help="(re)build a robot's reach polytopes and print their sizes")
     reach.add_argument("robot", help="robot profile name (g1, talos, valkyrie, ergocub) or TOML path")
     reach.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
@@ -33,6 +44,73 @@ def run_serve(args: argparse.Namespace) -> int:
 
     serve(env=args.env, host=args.host, port=args.port)
     return 0
+
+
+def load_inputs(sequence_path: str, robot_path: str | None):
+    """Scene, robot and validated sequence of a sequence file."""
+    from planner_core.robot import load_robot
+    from planner_core.scene import load_scene
+    from planner_core.sequence import load_sequence, parse_sequence
+
+    parsed = parse_sequence(sequence_path)
+    scene = load_scene(parsed.environment)
+    robot = load_robot(parsed.robot, search_path=robot_path)
+    return scene, robot, load_sequence(sequence_path, scene, robot)
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from planner_core.kinematic import plan_kinematic
+    from planner_core.plan_io import write_plan
+    from planner_core.reach import reach_polytopes
+    from planner_core.verify import verify_kinematic
+
+    scene, robot, sequence = load_inputs(args.sequence, args.robot_path)
+    plan = plan_kinematic(scene, robot, sequence)
+    print(stage_table(plan))
+    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+    failures = report.failures()
+    print(f"verify: {len(report.checks) - len(failures)}/{len(report.checks)} checks passed")
+    for check in failures:
+        print(f"  FAIL {check.name} [{check.frame}]: {check.value:.3g} > {check.tolerance:.3g} {check.detail}")
+    if args.out:
+        write_plan(args.out, plan)
+        print(f"wrote {args.out}")
+    return 0 if report.passed else 1
+
+
+def stage_table(plan) -> str:
+    """Regions, pieces and timings of a kinematic plan, one line per frame and per stage."""
+    lines = [f"robot {plan.robot}, environment {plan.environment}, {len(plan.sequence.segments)} segments, "
+             f"{plan.duration:.1f} s, status {plan.status}"]
+    lines.append(f"{'frame':<6}{'regions':>8}{'pieces':>8}{'region volumes m^3':>40}")
+    for frame, trajectory in plan.trajectories.items():
+        ids = plan.frame_regions[frame]
+        volumes = ", ".join(f"{plan.regions[i].volume:.2f}" for i in ids)
+        lines.append(f"{frame:<6}{len(ids):>8}{len(trajectory.pieces):>8}{volumes:>40}")
+    lines.append(f"{'stage':<22}{'seconds':>9}  solver")
+    for stage in ("iris", "polygonal", "bezier", "total"):
+        solver = plan.solvers.get(stage, "")
+        lines.append(f"{stage:<22}{plan.timings_s[stage]:>9.3f}  {solver}")
+    return "\n".join(lines)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document
+    from planner_core.reach import reach_polytopes
+    from planner_core.robot import load_robot
+    from planner_core.scene import load_scene
+    from planner_core.sequence import sequence_from_table
+    from planner_core.verify import verify_kinematic
+
+    document = read_plan_document(args.plan)
+    sequence = sequence_from_table(document["sequence"], args.plan)
+    scene = load_scene(sequence.environment)
+    robot = load_robot(sequence.robot, search_path=args.robot_path)
+    plan = kinematic_plan_from_dict(document, args.plan, scene, robot)
+    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+    print(report.table())
+    print("PASS" if report.passed else f"FAIL: {len(report.failures())} checks failed")
+    return 0 if report.passed else 1
 
 
 def run_reach(args: argparse.Namespace) -> int:
