@@ -4,15 +4,27 @@ a clearance radius per planned frame.
 
 World frame: metres, z up, x the walking direction. Configurations use Pinocchio's layout (free-flyer
 first, quaternion xyzw). Every problem with a profile is a SpecError naming the profile and the field.
+
+Profile fields (see robots/*.toml for commented examples):
+  model = "example-robot-data:NAME"  or  urdf = "DIR/FILE.urdf" (searched in --robot-path, then
+      $MCPLAN_ROBOT_PATH, then the profile's folder), package_dirs = [...] (relative to the URDF's folder)
+  locked_joints = [names or shell patterns]   joints fixed at their standing value
+  [extra_frames.NAME] parent = FRAME, xyz = [m], rpy = [rad]   fixed frames added to the model
+  [frames] T, LF, RF, LK, RK, LH, RH = model frame names (feet and knees at joint origins)
+  [standing] joints = {joint = rad}           the rest take 0; soles and torso are checked level
+  [limits] position = {joint = [lo, hi]}, torque = {joint = N·m}, velocity = {joint = rad/s}
+  [clearance] one radius (m) per planned frame
+  [reach] samples, planes, seed               see planner_core.reach
 """
 
 from __future__ import annotations
 
 import difflib
 import fnmatch
+import hashlib
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -33,6 +45,8 @@ FEET = ("LF", "RF")
 KNEE_OF = MappingProxyType({"LF": "LK", "RF": "RK"})
 #: Colon-separated folders searched for the URDF a profile names (after an explicit search_path).
 ROBOT_PATH_ENV = "MCPLAN_ROBOT_PATH"
+#: The robot used when none is named (its model ships with example-robot-data).
+DEFAULT_ROBOT = "g1"
 ERD_PREFIX = "example-robot-data:"
 #: Geometry points within this height (m) of a foot's lowest point form its sole patch.
 SOLE_PATCH_TOLERANCE = 2e-3
@@ -66,22 +80,24 @@ class Robot:
     velocity (rad/s), torque (N·m). `sole_offset[f]` runs from foot frame f to the centre of its sole
     patch (m, world axes of `q0`); `sole_half_extents[f]` are the patch's half length (x) and half width
     (y) in the foot's axes. `clearance[f]` is the radius (m) of the link around planned frame f.
+    `source_digest` is the SHA-256 of the profile and model files as loaded (it keys derived caches).
     """
 
     name: str
     profile_path: Path
     model_files: tuple[Path, ...]
-    model: pin.Model
-    collision_model: pin.GeometryModel
-    visual_model: pin.GeometryModel
+    source_digest: str
+    model: pin.Model = field(repr=False)
+    collision_model: pin.GeometryModel = field(repr=False)
+    visual_model: pin.GeometryModel = field(repr=False)
     frames: Mapping[str, str]
-    frame_ids: Mapping[str, int]
-    q0: np.ndarray
-    joint_names: tuple[str, ...]
-    position_lower: np.ndarray
-    position_upper: np.ndarray
-    velocity_limit: np.ndarray
-    torque_limit: np.ndarray
+    frame_ids: Mapping[str, int] = field(repr=False)
+    q0: np.ndarray = field(repr=False)
+    joint_names: tuple[str, ...] = field(repr=False)
+    position_lower: np.ndarray = field(repr=False)
+    position_upper: np.ndarray = field(repr=False)
+    velocity_limit: np.ndarray = field(repr=False)
+    torque_limit: np.ndarray = field(repr=False)
     knee_foot_length: Mapping[str, float]
     sole_offset: Mapping[str, np.ndarray]
     sole_half_extents: Mapping[str, np.ndarray]
@@ -103,12 +119,7 @@ class Robot:
 
     def frame_positions(self, q, data: pin.Data | None = None) -> dict[str, np.ndarray]:
         """World positions (m) of the planned frames at configuration q."""
-        data = self.create_data() if data is None else data
-        pin.forwardKinematics(self.model, data, np.asarray(q, dtype=float))
-        return {
-            frame: pin.updateFramePlacement(self.model, data, fid).translation.copy()
-            for frame, fid in self.frame_ids.items()
-        }
+        return _frame_positions(self.model, self.create_data() if data is None else data, q, self.frame_ids)
 
     def standing_configuration(self, start: Start) -> np.ndarray:
         """`q0` with the free-flyer moved to `start.xy` and turned by `start.yaw` about z."""
@@ -122,9 +133,18 @@ class Robot:
 
     def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
         """`count` configurations (count × nq), joints uniform within their limits, base at identity."""
-        q = np.tile(pin.neutral(self.model), (count, 1))
-        q[:, 7:] = rng.uniform(self.position_lower, self.position_upper, size=(count, len(self.joint_names)))
-        return q
+        return _random_configurations(self.model, count, rng)
+
+
+def _frame_positions(model: pin.Model, data: pin.Data, q, frame_ids: Mapping[str, int]) -> dict[str, np.ndarray]:
+    pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+    return {frame: pin.updateFramePlacement(model, data, fid).translation.copy() for frame, fid in frame_ids.items()}
+
+
+def _random_configurations(model: pin.Model, count: int, rng: np.random.Generator) -> np.ndarray:
+    q = np.tile(pin.neutral(model), (count, 1))
+    q[:, 7:] = rng.uniform(model.lowerPositionLimit[7:], model.upperPositionLimit[7:], size=(count, model.nq - 7))
+    return q
 
 
 # ----------------------------------------------------------------------------------------------
@@ -166,6 +186,8 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         {"name", "description", "model", "urdf", "package_dirs", "locked_joints", "extra_frames",
          "frames", "standing", "limits", "clearance", "reach"}
     )
+    clearance = _read_clearance(root.table_of("clearance"))
+    reach = _read_reach(root.table_of("reach", {}))
     model, collision, visual, files = _load_model(root, path, search_path)
     standing = _read_joint_values(root.table_of("standing", {}), "joints", model, allowed={"joints"})
     model, collision, visual = _lock_joints(root, model, collision, visual, standing)
@@ -177,10 +199,11 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
     frame_ids = {planned: model.getFrameId(name) for planned, name in frames.items()}
     _apply_limit_overrides(root.table_of("limits", {}), model)
     q0, soles = _standing_pose(root, model, collision, visual, standing, frame_ids)
-    robot = Robot(
+    return Robot(
         name=root.string("name", path.stem),
         profile_path=path,
         model_files=files,
+        source_digest=_source_digest(path, files),
         model=model,
         collision_model=collision,
         visual_model=visual,
@@ -192,15 +215,19 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         position_upper=frozen_array(model.upperPositionLimit[7:]),
         velocity_limit=frozen_array(model.velocityLimit[6:]),
         torque_limit=frozen_array(model.effortLimit[6:]),
-        knee_foot_length=MappingProxyType({}),
+        knee_foot_length=MappingProxyType(_knee_foot_lengths(root, model, frame_ids)),
         sole_offset=MappingProxyType({foot: frozen_array(sole[0]) for foot, sole in soles.items()}),
         sole_half_extents=MappingProxyType({foot: frozen_array(sole[1]) for foot, sole in soles.items()}),
-        clearance=MappingProxyType(_read_clearance(root.table_of("clearance"))),
-        reach=_read_reach(root.table_of("reach", {})),
+        clearance=MappingProxyType(clearance),
+        reach=reach,
     )
-    lengths = _knee_foot_lengths(robot, root)
-    object.__setattr__(robot, "knee_foot_length", MappingProxyType(lengths))
-    return robot
+
+
+def _source_digest(path: Path, model_files: tuple[Path, ...]) -> str:
+    digest = hashlib.sha256()
+    for item in (path, *model_files):
+        digest.update(Path(item).read_bytes())
+    return digest.hexdigest()
 
 
 def _load_model(root: Fields, path: Path, search_path) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel, tuple[Path, ...]]:
@@ -398,7 +425,8 @@ def _standing_pose(root: Fields, model, collision, visual, standing: dict[str, f
 
     The sole of a foot is the lowest part of the collision geometry (visual if it has none) of the last
     joint below the foot frame: its points within SOLE_PATCH_TOLERANCE of the lowest one, in the pose
-    given by `[standing] joints` with the base at the origin. The base height then puts the soles at z = 0.
+    given by `[standing] joints` with the base at the origin; the sole plane passes through the lowest
+    point. The base height then puts the lower sole at z = 0 (the other is within FLAT_TOLERANCE).
     """
     where = root.table_of("standing", {})
     q = _joint_configuration(model, {j: v for j, v in standing.items() if model.existJointName(j)})
@@ -415,7 +443,7 @@ def _standing_pose(root: Fields, model, collision, visual, standing: dict[str, f
     if abs(heights["LF"] - heights["RF"]) > FLAT_TOLERANCE:
         raise where.error("joints", f"the soles are at different heights when standing (LF {heights['LF']:.4f} m, "
                                     f"RF {heights['RF']:.4f} m): make the legs symmetric")
-    q[2] = -0.5 * (heights["LF"] + heights["RF"])
+    q[2] = -min(heights.values())  # the lower sole touches z = 0; nothing goes below
     torso_z = data.oMf[frame_ids["T"]].rotation[:, 2]
     tilt = math.acos(min(1.0, float(torso_z[2])))
     if tilt > UPRIGHT_TOLERANCE:
@@ -435,7 +463,7 @@ def _sole_patch(where: Fields, model, collision, visual, data, frame_id: int, fo
     heights = (points @ placement.rotation.T + placement.translation)[:, 2]
     patch = points[heights < heights.min() + SOLE_PATCH_TOLERANCE]
     low, high = patch[:, :2].min(axis=0), patch[:, :2].max(axis=0)
-    centre_local = np.array([*(low + high) / 2.0, patch[:, 2].mean()])
+    centre_local = np.array([*(low + high) / 2.0, patch[:, 2].min()])
     half = (high - low) / 2.0
     corners = np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * [*half, 0.0] + centre_local
     corner_heights = (corners @ placement.rotation.T + placement.translation)[:, 2]
@@ -484,13 +512,12 @@ def _geometry_points(geometry: pin.GeometryModel, joint_id: int) -> np.ndarray:
     return np.vstack(clouds) if clouds else np.zeros((0, 3))
 
 
-def _knee_foot_lengths(robot: Robot, root: Fields, samples: int = 64) -> dict[str, float]:
+def _knee_foot_lengths(root: Fields, model: pin.Model, frame_ids: dict[str, int], samples: int = 64) -> dict[str, float]:
     """Knee–foot distance of each leg; it must not depend on the configuration (frames at joint origins)."""
-    rng = np.random.default_rng(0)
-    data = robot.create_data()
+    data = model.createData()
     distances = {foot: [] for foot in FEET}
-    for q in robot.random_configurations(samples, rng):
-        positions = robot.frame_positions(q, data)
+    for q in _random_configurations(model, samples, np.random.default_rng(0)):
+        positions = _frame_positions(model, data, q, frame_ids)
         for foot in FEET:
             distances[foot].append(np.linalg.norm(positions[foot] - positions[KNEE_OF[foot]]))
     frames = root.table_of("frames")

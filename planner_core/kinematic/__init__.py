@@ -114,7 +114,6 @@ class KinematicPlanner:
                 if grown.obstacle_containing(point) is not None:
                     raise SpecError(sequence.path or "sequence", frame, f"{frame} at {np.round(point, 3).tolist()} (start pose or target) is within its clearance {clearance} m of an obstacle")
             seeds += list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]
-            seeds += [point for point in cache[0] if point not in map(lambda p: tuple(np.round(p, 9)), seeds)]
             for point in seeds:
                 regions.add_seed(np.asarray(point, dtype=float))
             result[frame] = regions

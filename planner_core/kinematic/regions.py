@@ -21,6 +21,8 @@ from ..scene import Scene
 #: Vertical (m) and lateral (m) offsets tried, in this order, for bridging seeds between two points.
 BRIDGE_LIFTS = (0.0, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0)
 BRIDGE_FRACTIONS = (0.5, 0.35, 0.65, 0.2, 0.8)
+#: An earlier region is reused for a point within this distance (m) of its seed.
+REUSE_RADIUS = 0.1
 
 
 @dataclass
@@ -40,19 +42,32 @@ class FrameRegions:
     overlaps: dict = field(default_factory=dict)
 
     def add_seed(self, point: np.ndarray) -> bool:
-        """Grow a region at `point` unless it is already deep inside one; False if it is not free."""
+        """Make sure a region holds `point` with room to spare: one of this plan's, else one grown
+        earlier (so that a target moved a few cm keeps its region and the compiled OCPs), else a
+        new one. False if the point is not free."""
         point = np.asarray(point, dtype=float)
-        if any(np.all(r.A @ point <= r.b - self.min_overlap) for r in self.regions):
+        if any(self._deep_inside(r, point) for r in self.regions):
             return True
-        key = tuple(np.round(point, 9))
-        if key not in self.grown:
+        earlier = next((r for r in self.grown.values() if self._reusable(r, point)), None)
+        if earlier is None:
             try:
-                self.grown[key] = grow_region(self.scene, point, self.options)
+                earlier = grow_region(self.scene, point, self.options)
             except SpecError:
                 return False
-        if all(region is not self.grown[key] for region in self.regions):
-            self.regions.append(self.grown[key])
+            self.grown[tuple(np.round(point, 9))] = earlier
+        self.regions.append(earlier)
         return True
+
+    def _deep_inside(self, region: Region, point: np.ndarray) -> bool:
+        return bool(np.all(region.A @ point <= region.b - self.min_overlap))
+
+    def _reusable(self, region: Region, point: np.ndarray) -> bool:
+        """An earlier region serves a point that it holds and that lies near its seed (a target
+        moved by a few cm), or deep inside it. Contact targets sit close to region faces, so
+        depth alone would regrow their regions at every move."""
+        if not region.contains(point):
+            return False
+        return self._deep_inside(region, point) or float(np.linalg.norm(region.seed - point)) <= REUSE_RADIUS
 
     def graph(self):
         return region_graph(self.regions, min_depth=self.min_overlap, memo=self.overlaps)

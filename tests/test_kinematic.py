@@ -1,0 +1,121 @@
+"""Kinematic stage: every shipped sequence plans and verifies; infeasibility is named; random
+target moves give either a verified plan or an InfeasibleError; warm re-plans reuse the OCPs."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from planner_core.errors import InfeasibleError, SpecError
+from planner_core.kinematic import KinematicPlanner, plan_kinematic
+from planner_core.reach import reach_polytopes
+from planner_core.robot import load_robot
+from planner_core.scene import load_scene
+from planner_core.sequence import load_sequence, parse_sequence
+from planner_core.verify import verify_kinematic
+
+SEQUENCES = Path(__file__).resolve().parents[1] / "environments" / "sequences"
+SHARED_ROBOTS = Path(__file__).resolve().parents[2] / "shared" / "robots"
+NEEDS_SHARED = {"valkyrie", "ergocub"}
+
+
+def inputs(path: Path):
+    parsed = parse_sequence(path)
+    if parsed.robot in NEEDS_SHARED and not SHARED_ROBOTS.exists():
+        pytest.skip(f"{parsed.robot} model not found: expected under {SHARED_ROBOTS}")
+    scene = load_scene(parsed.environment)
+    robot = load_robot(parsed.robot, search_path=str(SHARED_ROBOTS))
+    return scene, robot, load_sequence(path, scene, robot)
+
+
+@pytest.fixture(scope="module")
+def g1_knee_knocker():
+    return inputs(SEQUENCES / "g1_knee_knocker.seq.toml")
+
+
+@pytest.mark.parametrize("path", sorted(SEQUENCES.glob("*.seq.toml")), ids=lambda p: p.stem)
+def test_shipped_sequence_plans_and_verifies(path):
+    scene, robot, sequence = inputs(path)
+    plan = plan_kinematic(scene, robot, sequence)
+    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+    assert report.passed, report.table()
+    assert plan.solvers["bezier"] == "CLARABEL" and plan.solvers["polygonal"] == "CLARABEL"
+    # every piece lies in a region grown for its own frame
+    for frame, trajectory in plan.trajectories.items():
+        assert {p.region for p in trajectory.pieces} <= set(plan.frame_regions[frame])
+
+
+def test_bezier_curves_are_continuous_to_second_order(g1_knee_knocker):
+    scene, robot, sequence = g1_knee_knocker
+    plan = plan_kinematic(scene, robot, sequence)
+    for trajectory in plan.trajectories.values():
+        for left, right in zip(trajectory.pieces[:-1], trajectory.pieces[1:]):
+            for order in range(3):
+                a = left.derivative(left.t1, order)[0]
+                b = right.derivative(right.t0, order)[0]
+                assert np.allclose(a, b, atol=1e-5 * (10 ** order)), (trajectory.frame, order, a, b)
+        assert np.allclose(trajectory.velocity(0.0), 0.0, atol=1e-6)
+        assert np.allclose(trajectory.velocity(plan.duration), 0.0, atol=1e-6)
+
+
+def with_target(sequence, segment: int, frame: str, target):
+    segments = list(sequence.segments)
+    motion = dict(segments[segment].motion)
+    motion[frame] = np.asarray(target, dtype=float)
+    segments[segment] = dataclasses.replace(segments[segment], motion=MappingProxyType(motion))
+    return dataclasses.replace(sequence, segments=tuple(segments))
+
+
+def test_out_of_reach_hand_is_named(g1_knee_knocker):
+    scene, robot, sequence = g1_knee_knocker
+    # the left hand sent 0.6 m behind the robot while the torso stays put (T no longer in motion
+    # in segment 1): outside the hand's reach polytope
+    far = with_target(sequence, 0, "LH", [-0.6, 0.33, 0.95])
+    far = dataclasses.replace(far, segments=(dataclasses.replace(far.segments[0], motion=MappingProxyType({"LH": far.segments[0].motion["LH"]})),) + far.segments[1:])
+    with pytest.raises(InfeasibleError) as caught:
+        plan_kinematic(scene, robot, far)
+    error = caught.value
+    assert error.violations, str(error)
+    named = {(v.segment, v.frame, v.family): v.amount for v in error.violations}
+    # the hand is out of reach from segment 1 on (it stays on that hold while the torso moves on)
+    assert named.get((1, "LH", "outside its reach polytope"), 0.0) > 0.01, str(error)
+    assert all(amount > 0 for amount in named.values())
+    assert "segment 1, LH: outside its reach polytope by" in str(error)
+
+
+def test_warm_replan_reuses_the_compiled_problems(g1_knee_knocker):
+    scene, robot, sequence = g1_knee_knocker
+    planner = KinematicPlanner(scene, robot)
+    first = planner.plan(sequence)
+    compiled = planner._compiled
+    moved = with_target(sequence, 0, "LH", np.asarray(sequence.segments[0].motion["LH"]) + [0.0, 0.0, 0.05])
+    second = planner.plan(moved)
+    assert planner._compiled is compiled  # same layout: parameters changed, nothing rebuilt
+    end = second.trajectories["LH"].position(sequence.times[1])[0]
+    assert np.linalg.norm(end - (np.asarray(first.planned.targets[0]["LH"]) + [0, 0, 0.05])) < 1e-4
+    assert verify_kinematic(second, scene, robot, reach_polytopes(robot)).passed
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.tuples(*(st.floats(-0.25, 0.25) for _ in range(3))))
+def test_random_target_moves_give_a_verified_plan_or_a_named_infeasibility(g1_knee_knocker, delta):
+    scene, robot, sequence = g1_knee_knocker
+    target = np.asarray(sequence.segments[0].motion["LH"]) + np.asarray(delta)
+    moved = with_target(sequence, 0, "LH", target)
+    try:
+        load_sequence(sequence.path, scene, robot)  # the file itself is valid
+        plan = plan_kinematic(scene, robot, moved)
+    except InfeasibleError as error:
+        assert error.violations or "relaxed" in str(error)
+        return
+    except SpecError as error:  # a moved target inside an inflated obstacle or outside the domain
+        assert "LH target" in str(error) or "LH" in error.field
+        return
+    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+    assert report.passed, report.table()
