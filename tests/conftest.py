@@ -25,12 +25,21 @@ def shared_robot_path() -> Path | None:
     return None
 
 
+def missing_models_reason(name: str = "Valkyrie/ergoCub") -> str:
+    """Why a test needing the external models cannot run; in CI (CI=true) that is a failure, since
+    CI must run those robots."""
+    reason = (f"{name}: models not found: set {ROBOT_PATH_ENV} to a folder holding "
+              f"{' and '.join(EXTERNAL_MODELS.values())} (e.g. ../shared/robots)")
+    if os.environ.get("CI") == "true":
+        pytest.fail(reason + " — CI must run these robots")
+    return reason
+
+
 @pytest.fixture(scope="session")
 def robot_path() -> Path:
     path = shared_robot_path()
     if path is None:
-        pytest.skip(f"Valkyrie/ergoCub models not found: set {ROBOT_PATH_ENV} to a folder holding "
-                    f"{' and '.join(EXTERNAL_MODELS.values())} (e.g. ../shared/robots)")
+        pytest.skip(missing_models_reason())
     return path
 
 
@@ -45,8 +54,7 @@ def robots():
             if name in EXTERNAL_MODELS:
                 search = shared_robot_path()
                 if search is None:
-                    pytest.skip(f"{name}: model {EXTERNAL_MODELS[name]} not found under ${ROBOT_PATH_ENV} "
-                                f"or ../shared/robots")
+                    pytest.skip(missing_models_reason(name))
             loaded[name] = load_robot(name, search)
         return loaded[name]
 

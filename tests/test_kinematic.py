@@ -20,17 +20,18 @@ from planner_core.scene import load_scene
 from planner_core.sequence import load_sequence, parse_sequence
 from planner_core.verify import verify_kinematic
 
+from conftest import EXTERNAL_MODELS, missing_models_reason, shared_robot_path
+
 SEQUENCES = Path(__file__).resolve().parents[1] / "environments" / "sequences"
-SHARED_ROBOTS = Path(__file__).resolve().parents[2] / "shared" / "robots"
-NEEDS_SHARED = {"valkyrie", "ergocub"}
 
 
 def inputs(path: Path):
     parsed = parse_sequence(path)
-    if parsed.robot in NEEDS_SHARED and not SHARED_ROBOTS.exists():
-        pytest.skip(f"{parsed.robot} model not found: expected under {SHARED_ROBOTS}")
+    search = shared_robot_path()
+    if parsed.robot in EXTERNAL_MODELS and search is None:
+        pytest.skip(missing_models_reason(parsed.robot))
     scene = load_scene(parsed.environment)
-    robot = load_robot(parsed.robot, search_path=str(SHARED_ROBOTS))
+    robot = load_robot(parsed.robot, search_path=search)
     return scene, robot, load_sequence(path, scene, robot)
 
 
