@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from types import MappingProxyType
 
 from .errors import SpecError
+from .files import atomic_write_text
 from .geometry import frozen_array
 from .iris import Region
 from .kinematic.result import BezierPiece, FrameTrajectory, KinematicPlan
@@ -45,17 +44,8 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
 
 
 def write_plan(path: str | Path, plan: KinematicPlan, dynamic=None) -> None:
-    """Write atomically: a temporary file in the same folder, then a rename."""
-    path = Path(path)
-    text = json.dumps(plan_to_dict(plan, dynamic))
-    handle, temporary = tempfile.mkstemp(dir=path.parent or Path("."), prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    """Write the plan JSON atomically (a failed write leaves an existing file untouched)."""
+    atomic_write_text(path, json.dumps(plan_to_dict(plan, dynamic)))
 
 
 def read_plan_document(path: str | Path) -> dict:

@@ -1,102 +1,316 @@
-"""The workbench server: one shared session state, drawn into a viser scene.
+"""The workbench server: one shared session drawn into one viser scene and GUI.
 
-This first version shows the scene's obstacles, contact surfaces and the IRIS regions grown from
-the scene's seeds, with a toggle per region and a status line.
+Every tab of the same server sees the same scene and panels (server-level viser handles), so an edit
+in one tab appears in all. The parts: `Session` (inputs, latest plan, re-plan worker), `SceneView`
+(drawing), `Editor` (sequence, seeds, files), `DynamicJob` (worker process), `Plots` (uPlot).
 """
 
 from __future__ import annotations
 
+import threading
 import time
-from dataclasses import dataclass, field
+import traceback
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import viser
 
-from planner_core.iris import Region, grow_region
-from planner_core.scene import Scene, load_scene
+from planner_core.reach import reach_polytopes
+from planner_core.sequence import FRAMES, MotionSequence
 
-from .colors import OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
+from . import export
+from .editor import Editor, guarded
+from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .cli import DEFAULT_HOST, DEFAULT_PORT
+from .plots import Plots
+from .scene_view import SceneView, guide_configuration, interpolate_configuration
+from .seqfile import sequence_to_toml
+from .session import PlanResult, Session, packaged_sequences
 
-SURFACE_HALF_SIZE = 0.3  # m, drawn extent of a contact surface patch
+PLAY_FPS = 20.0
 
 
-@dataclass
+def absolute_references(sequence: MotionSequence) -> MotionSequence:
+    """Robot/environment paths made absolute (names stay names), for a file written elsewhere."""
+    def fix(reference: str) -> str:
+        if reference.endswith(".toml") or "/" in reference:
+            return str(Path(reference).resolve())
+        return reference
+
+    return replace(sequence, robot=fix(sequence.robot), environment=fix(sequence.environment))
+
+
 class Workbench:
     """Server-side state shared by every connected tab."""
 
-    server: viser.ViserServer
-    scene: Scene
-    regions: list[Region] = field(default_factory=list)
-    region_handles: list = field(default_factory=list)
-    status: viser.GuiInputHandle | None = None
+    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET):
+        self.server, self.session, self.dynamic_target = server, session, dynamic_target
+        self.syncing = 0
+        self.time = 0.0
+        self.playing = False
+        self.job: DynamicJob | None = None
+        self.job_state: JobState | None = None
+        self.dynamic: dict | None = None
+        self.dynamic_generation = -1
+        self.last_download: tuple[str, bytes] | None = None
+        self.cancel_requested_at = 0.0
+        self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
+        self._stop = threading.Event()
+        self.view = SceneView(server)
+        server.scene.set_up_direction("+z")
+        self.view.draw_environment(session.scene)
+        self.view.set_robot(session.robot)
+        self.reach = self._reach()
+        gui = server.gui
+        self.status = gui.add_markdown("Planning…")
+        tabs = gui.add_tab_group()
+        self.editor = Editor(self, tabs)
+        with tabs.add_tab("View"):
+            self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
+            self.time_slider.on_update(lambda _: self.on_time())
+            self.play_button = gui.add_button("Play", icon="player-play")
+            self.play_button.on_click(lambda _: self.on_play())
+            self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
+            self.source.on_update(lambda _: self.on_time())
+            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none"] + [f for f in FRAMES if f != "T"], initial_value="none")
+            self.reach_dropdown.on_update(lambda _: self.on_reach())
+            with gui.add_folder("Regions per frame"):
+                self.region_toggles = {}
+                for frame in FRAMES:
+                    toggle = gui.add_checkbox(f"{frame} regions", initial_value=True)
+                    toggle.on_update(lambda _, f=frame: self.on_region_toggle(f))
+                    self.region_toggles[frame] = toggle
+        with tabs.add_tab("Dynamics"):
+            self.run_button = gui.add_button("Run dynamics", icon="player-play", color="green")
+            self.run_button.on_click(lambda _: self.on_run())
+            self.cancel_button = gui.add_button("Cancel", icon="player-stop", color="red", disabled=True)
+            self.cancel_button.on_click(lambda _: self.on_cancel())
+            self.progress = gui.add_progress_bar(0.0, animated=False)
+            self.job_status = gui.add_markdown("No dynamic job yet.")
+            self.plots = Plots(server)
+        with tabs.add_tab("Export"):
+            self.json_button = gui.add_button("Download plan JSON", icon="download")
+            self.json_button.on_click(lambda event: self.on_download_json(event))
+            self.html_button = gui.add_button("Download HTML recording", icon="movie")
+            self.html_button.on_click(lambda event: self.on_download_html(event))
+        session.plan_listeners.append(self.on_plan)
+        session.seed_listeners.append(self.on_seeds)
+        session.input_listeners.append(self.on_inputs_changed)
+        self._player = threading.Thread(target=self._play_loop, name="mcplan-play", daemon=True)
+        self._player.start()
+        if session.result is not None:  # planned before we subscribed
+            self.on_plan(session.result)
+        self.show_time()
+
+    # -- status -------------------------------------------------------------------------------
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.status.content = (f"<span style='color:#dc1e1e'>{text}</span>" if error else text)
+
+    @property
+    def status_text(self) -> str:
+        return self.status.content
+
+    # -- plan results (worker thread) ---------------------------------------------------------
+    def on_plan(self, result: PlanResult) -> None:
+        if result.ok:
+            self.view.draw_plan(result.plan, result.sequence)
+            self.editor.flag(set(), set())
+            self.set_status(f"✅ {result.message}")
+        else:
+            frames = result.violation_frames()
+            self.view.highlight_error(frames)
+            self.editor.flag(result.violation_segments(), frames)
+            self.set_status(f"❌ {result.message}", error=True)
+        duration = float(result.sequence.times[-1])
+        if abs(self.time_slider.max - duration) > 1e-9:
+            self.time_slider.max = duration
+        self.editor.sync()
+        self.show_time()
+
+    def on_seeds(self, previews) -> None:
+        self.view.draw_seeds(previews)
+        self.editor.show_seed_status(previews)
+
+    def on_inputs_changed(self) -> None:
+        """Robot or environment replaced: redraw the static scene and the robot."""
+        self.view.clear_environment()
+        self.view.draw_environment(self.session.scene)
+        self.view.set_robot(self.session.robot)
+        self.reach = self._reach()
+        self.dynamic = None
+
+    def switch_inputs(self, sequence: MotionSequence) -> None:
+        self.set_status("loading…")
+        self.session.load_inputs(sequence)
+
+    def _reach(self):
+        try:
+            return reach_polytopes(self.session.robot)
+        except Exception as error:  # reach cache missing and not writable: the view works without it
+            print(f"mcplan workbench: no reach polytopes ({error})")
+            return None
+
+    # -- time ---------------------------------------------------------------------------------
+    def configuration_at(self, t: float) -> np.ndarray:
+        if self.source.value == "dynamic result" and self.dynamic and self.dynamic.get("q"):
+            return interpolate_configuration(self.session.robot.model, np.asarray(self.dynamic["t"]), np.asarray(self.dynamic["q"]), t)
+        result = self.session.result
+        plan = result.plan if result is not None and result.plan is not None else self.view.plan
+        return guide_configuration(self.session.robot, self.session.scene, plan, t)
+
+    def show_time(self, t: float | None = None) -> None:
+        t = self.time if t is None else t
+        self.view.show_time(t, self.configuration_at(t))
+
+    @guarded
+    def on_time(self) -> None:
+        started = time.perf_counter()
+        self.time = float(self.time_slider.value)
+        self.show_time()
+        self.callback_ms.append(1e3 * (time.perf_counter() - started))
+
+    @guarded
+    def on_play(self) -> None:
+        self.playing = not self.playing
+        self.play_button.label = "Pause" if self.playing else "Play"
+        self.play_button.icon = "player-pause" if self.playing else "player-play"
+
+    def _play_loop(self) -> None:
+        while not self._stop.wait(1.0 / PLAY_FPS):
+            if not self.playing:
+                continue
+            try:
+                t = self.time + 1.0 / PLAY_FPS
+                if t > self.time_slider.max:
+                    t = 0.0
+                self.time_slider.value = round(t, 4)
+            except Exception:
+                traceback.print_exc()
+
+    @guarded
+    def on_reach(self) -> None:
+        frame = None if self.reach_dropdown.value == "none" else self.reach_dropdown.value
+        self.view.set_reach(frame, self.reach, self.time)
+
+    @guarded
+    def on_region_toggle(self, frame: str) -> None:
+        self.view.set_region_visible(frame, bool(self.region_toggles[frame].value))
+
+    # -- dynamic job --------------------------------------------------------------------------
+    @guarded
+    def on_run(self) -> None:
+        if self.job is not None and self.job.running:
+            return
+        self.run_button.disabled = True
+        try:
+            request = JobRequest(
+                sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
+                folder=str(self.session.path.parent) if self.session.path else "",
+                robot_path=self.session.robot_path,
+            )
+            self.dynamic_generation = self.session.generation
+            self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
+            self.plots.show_cost([])
+            self.job.start()
+            self.cancel_button.disabled = False
+        except BaseException:
+            self.run_button.disabled = False
+            raise
+
+    @guarded
+    def on_cancel(self) -> None:
+        job = self.job
+        self.cancel_requested_at = time.perf_counter()
+        if job is not None:
+            self.job_status.content = "cancelling…"
+            threading.Thread(target=job.cancel, name="mcplan-cancel", daemon=True).start()
+
+    def on_job_change(self, state: JobState) -> None:
+        """Runs on the job's poll thread: progress bar, status, plots, playback data."""
+        self.job_state = state
+        if state.status in ("starting", "running"):
+            iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
+            self.job_status.content = f"⏳ dynamic job: {iteration}"
+            budget = 150.0
+            self.progress.value = float(min(100.0, 100.0 * state.iteration / budget))
+            if state.history and len(state.history) % 2 == 0:
+                self.plots.show_cost(state.history)
+            return
+        self.run_button.disabled = False
+        self.cancel_button.disabled = True
+        if state.status == "done":
+            self.progress.value = 100.0
+            self.dynamic = state.result
+            result = dict(state.result or {})
+            result.setdefault("history", state.history)
+            self.plots.show_result(result, self.session.robot.torque_limit)
+            report = result.get("report", {})
+            summary = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in report.items())
+            self.job_status.content = f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {summary or 'no report'}"
+            if self.dynamic.get("q"):
+                self.source.value = "dynamic result"
+        elif state.status == "cancelled":
+            self.job_status.content = f"⏹ dynamic job cancelled after {state.iteration} iterations"
+        else:
+            first = (state.error or "unknown error").strip().splitlines()[0]
+            self.job_status.content = f"<span style='color:#dc1e1e'>❌ dynamic job failed: {first}</span>"
+        self.plots.show_cost(state.history)
+
+    # -- export -------------------------------------------------------------------------------
+    def _download(self, event, name: str, content: bytes) -> None:
+        self.last_download = (name, content)
+        client = getattr(event, "client", None)
+        (client or self.server).send_file_download(name, content)
+
+    @guarded
+    def on_download_json(self, event=None) -> None:
+        result = self.session.result
+        if result is None or result.plan is None:
+            raise ValueError("no plan to export yet")
+        name = Path(str(self.session.path or "plan")).name.replace(".seq.toml", "") + ".plan.json"
+        self._download(event, name, export.plan_json(result.plan, self.dynamic))
+
+    @guarded
+    def on_download_html(self, event=None) -> None:
+        self.html_button.disabled = True
+        try:
+            duration = float(self.session.sequence.times[-1])
+            html = export.record_html(self.server, duration, self.show_time)
+            self._download(event, "mcplan_recording.html", html.encode("utf-8"))
+        finally:
+            self.html_button.disabled = False
+            self.show_time()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self.job is not None and self.job.running:
+            self.job.cancel()
+        self.session.close()
 
 
-def draw_scene(server: viser.ViserServer, scene: Scene) -> None:
-    """Obstacles as grey hulls, contact surfaces as thin translucent squares."""
-    for obstacle in scene.obstacles:
-        vertices, faces = obstacle.polytope.faces()
-        server.scene.add_mesh_simple(
-            f"/obstacles/{obstacle.name}", vertices, faces, color=OBSTACLE_COLOR, flat_shading=True
-        )
-    for surface in scene.surfaces:
-        vertices, faces = surface_patch(surface.point, surface.normal, SURFACE_HALF_SIZE)
-        server.scene.add_mesh_simple(
-            f"/surfaces/{surface.name}", vertices, faces, color=SURFACE_COLOR, opacity=0.35, side="double"
-        )
+def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
+    """Populate `server` with the workbench for `session`; returns the shared state."""
+    return Workbench(server, session, dynamic_target=dynamic_target)
 
 
-def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
-    """A square of side 2·half in the plane (point, normal), lifted 1 mm along the normal."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    centre = point + 1e-3 * normal
-    vertices = np.array([centre + half * (su * u + sv * v) for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-    return vertices, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
-
-
-def draw_regions(workbench: Workbench) -> None:
-    workbench.region_handles = []
-    for i, region in enumerate(workbench.regions):
-        vertices, faces = region.polytope.faces()
-        handle = workbench.server.scene.add_mesh_simple(
-            f"/regions/{i}", vertices, faces, color=REGION_COLOR, opacity=0.2, flat_shading=True
-        )
-        workbench.region_handles.append(handle)
-        workbench.server.scene.add_icosphere(f"/seeds/{i}", radius=0.02, color=REGION_COLOR, position=region.seed)
-
-
-def build_app(server: viser.ViserServer, scene: Scene) -> Workbench:
-    """Populate `server` with the scene, its regions and the GUI; returns the shared state."""
-    workbench = Workbench(server=server, scene=scene)
-    draw_scene(server, scene)
-    started = time.perf_counter()
-    workbench.regions = [grow_region(scene, seed) for seed in scene.seeds]
-    elapsed_ms = 1e3 * (time.perf_counter() - started)
-    draw_regions(workbench)
-    workbench.status = server.gui.add_text(
-        "Status", initial_value=f"{len(workbench.regions)} IRIS regions in {elapsed_ms:.1f} ms", disabled=True
-    )
-    with server.gui.add_folder("Regions"):
-        for i in range(len(workbench.regions)):
-            toggle = server.gui.add_checkbox(f"region {i}", initial_value=True)
-            toggle.on_update(lambda event, i=i: set_region_visible(workbench, i, event.target.value))
-    return workbench
-
-
-def set_region_visible(workbench: Workbench, index: int, visible: bool) -> None:
-    workbench.region_handles[index].visible = visible
-
-
-def serve(env: str, host: str, port: int) -> None:
-    """Run the workbench until interrupted (Ctrl-C)."""
-    scene = load_scene(env)
+def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
+          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
+          dynamic_target: str = DEFAULT_TARGET) -> None:
+    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
+    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default)."""
+    if sequence is None and env is not None and robot is None:
+        matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
+        sequence = matching[0] if matching else None
+    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     server = viser.ViserServer(host=host, port=port)
-    build_app(server, scene)
-    print(f"mcplan workbench on http://{host}:{port} — scene {scene.name!r}; Ctrl-C to stop")
+    workbench = build_app(server, session, dynamic_target)
+    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
     try:
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
+        pass
+    finally:
+        workbench.close()
         server.stop()

@@ -16,7 +16,11 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     serve = commands.add_parser("serve", help="open the browser workbench (viser)")
-    serve.add_argument("--env", default="knee_knocker", help="environment name or TOML path (default: knee_knocker)")
+    serve.add_argument("sequence", nargs="?", default=None,
+                       help="packaged sequence name or *.seq.toml path (default: g1_knee_knocker)")
+    serve.add_argument("--robot", default=None, help="robot profile name or TOML path")
+    serve.add_argument("--env", default=None, help="environment name or TOML path")
+    serve.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     serve.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default: {DEFAULT_HOST}, this machine only)")
     serve.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
     serve.set_defaults(handler=run_serve)
@@ -42,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 def run_serve(args: argparse.Namespace) -> int:
     from .app import serve
 
-    serve(env=args.env, host=args.host, port=args.port)
+    serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path)
     return 0
 
 

@@ -75,7 +75,9 @@ def resolve_known(planned: PlannedSequence, key: tuple) -> np.ndarray:
 
 def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int):
     """Sparse S_a, S_b mapping stacked control points of two chains to the control points of both
-    restricted to each interval between breakpoints of either; and each interval's segment."""
+    restricted to each interval between breakpoints of either; and each interval's segment.
+
+    Where both pieces are fixed (constant) one restricted point stands for all of them."""
     times = np.unique(np.round([p.t0 for p in a] + [p.t1 for p in a] + [p.t0 for p in b] + [p.t1 for p in b], 12))
     n1 = order + 1
     rows_a, rows_b, segments = [], [], []
@@ -83,18 +85,19 @@ def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int):
         if hi - lo < 1e-9:
             continue
         mid = 0.5 * (lo + hi)
+        indices = [next(i for i, p in enumerate(chain) if p.t0 - 1e-12 <= mid <= p.t1 + 1e-12) for chain in (a, b)]
+        both_fixed = all(chain[k].role == "fixed" for chain, k in zip((a, b), indices))
+        rows = 1 if both_fixed else n1
         blocks = []
-        for chain in (a, b):
-            k = next(i for i, p in enumerate(chain) if p.t0 - 1e-12 <= mid <= p.t1 + 1e-12)
+        for chain, k in zip((a, b), indices):
             piece = chain[k]
             R = restriction_matrix(order, (lo - piece.t0) / (piece.t1 - piece.t0), (hi - piece.t0) / (piece.t1 - piece.t0))
-            block = sp.lil_matrix((n1, n1 * len(chain)))
-            block[:, k * n1:(k + 1) * n1] = R
+            block = sp.lil_matrix((rows, n1 * len(chain)))
+            block[:, k * n1:(k + 1) * n1] = R[:rows]
             blocks.append(block)
         rows_a.append(blocks[0])
         rows_b.append(blocks[1])
-        segment = next(p.segment for p in a if p.t0 - 1e-12 <= mid <= p.t1 + 1e-12)
-        segments.extend([segment] * n1)
+        segments.extend([a[indices[0]].segment] * rows)
     return sp.vstack(rows_a).tocsr(), sp.vstack(rows_b).tocsr(), np.array(segments)
 
 
@@ -145,7 +148,9 @@ def build_bezier(
         chain, Y = pieces[frame], control[frame]
         by_region: dict[int, list[int]] = {}
         for k, piece in enumerate(chain):
-            by_region.setdefault(piece.region, []).extend(range(k * n1, (k + 1) * n1))
+            # a fixed piece's control points are all equal (hard constraint below): test one
+            count = 1 if piece.role == "fixed" else n1
+            by_region.setdefault(piece.region, []).extend(range(k * n1, k * n1 + count))
         for region, rows in by_region.items():
             families.add("region", frame, "linear", Y[rows] @ regions[region].A.T, regions[region].b[None, :],
                          [chain[r // n1].segment for r in rows])

@@ -77,6 +77,9 @@ class Families:
 
 
 SOLVERS = ("CLARABEL", "SCS")
+#: Gap 1e-6 and feasibility 1e-7: constraint residuals stay far below verify's 1e-5 m tolerance,
+#: and Clarabel needs two fewer iterations than at its 1e-8 defaults.
+CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7}
 ACCEPTED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 
 
@@ -92,7 +95,7 @@ def solve_problem(problem: cp.Problem, stage: str) -> str:
             if solver == "SCS":
                 problem.solve(solver=solver, eps_abs=1e-6, eps_rel=1e-6, max_iters=20000)
             else:
-                problem.solve(solver=solver)
+                problem.solve(solver=solver, **CLARABEL_SETTINGS)
         except cp.error.SolverError:
             status = f"{solver} crashed"
             continue

@@ -1,0 +1,131 @@
+"""Options of the dynamic stage: every field documented with its default and where it comes from."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from types import MappingProxyType
+from typing import Mapping
+
+from ..errors import SpecError
+
+#: Coulomb friction coefficient used for a surface the options do not name. 0.6 is a conservative
+#: value for rubber soles on steel deck plate (dry rubber on steel is typically quoted 0.6-0.8).
+DEFAULT_FRICTION = 0.6
+
+
+@dataclass(frozen=True)
+class DynamicWeights:
+    """Cost weights (dimensionless multipliers of squared residuals in SI units).
+
+    Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
+    """
+
+    track_motion: float = 3e4      # frames with a target in the segment (m)
+    track_fixed: float = 3e4       # fixed frames not in contact (torso, knees, hands held still)
+    track_knee: float = 1e2        # knees (their position follows from the hip and foot)
+    track_free: float = 1e1        # frames left to the optimiser (the kinematic plan's choice)
+    foot_rotation: float = 1e3     # swing feet stay parallel to their stance orientation (rad)
+    torso_rotation: float = 1e2    # torso stays at its standing orientation (rad)
+    posture: float = 1e0           # joints to the standing pose (rad)
+    velocity: float = 1e1          # joint and base velocities (rad/s, m/s)
+    control: float = 1e3           # torques normalised by their limits
+    friction: float = 1e4          # barrier on the linearised friction cone (N)
+    cop: float = 1e4               # barrier on the centre-of-pressure box (N, N·m)
+    joint_limits: float = 1e5      # barrier on joint position and velocity limits
+    collision: float = 1e6         # barrier on collision distance (m)
+    impulse_track: float = 1e5     # landing frame position at an impulse (m)
+    impulse_velocity: float = 1e3  # landing frame velocity after the impulse (m/s)
+    terminal_track: float = 1e5    # every frame's final reference (m)
+    terminal_posture: float = 1e2  # the standing pose at the end (rad)
+    terminal_velocity: float = 1e3  # standing still at the end (rad/s)
+
+
+@dataclass(frozen=True)
+class DynamicOptions:
+    """How the dynamic stage discretises, weighs and solves (paper IV-C).
+
+    knots:  knots per segment; None means `ceil(duration / dt)` each. The paper used
+            (80, 150, 80, 150, 100) for G1's five knee-knocker segments.
+    dt:     knot spacing (s) when `knots` is None.
+    friction: Coulomb μ per surface name; others use `default_friction` (DEFAULT_FRICTION).
+    friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
+    min_normal_force: lower bound (N) on every contact's normal force in the cone barrier.
+    cop_margin: fraction of the sole half-extents kept free of the centre of pressure (0 = whole sole).
+    joint_limit_margin: rad kept from each joint position limit in the barrier.
+    collision: put a barrier on coal distances between the robot's collision geometry and the
+            obstacles (at knots whose reference passes within `collision_activation` m).
+    collision_margin: distance (m) below which the barrier acts.
+    armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
+            URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
+            Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
+            The value is recorded in the plan and the verification uses the same model.
+    contact_damping: Baumgarte velocity gain (1/s) of the contact models (position gain 0).
+    initial_guess: "static" (standing pose, gravity-compensating torques, the paper's), "ik"
+            (inverse kinematics of the Bézier references per knot), or "best" (solve from both and keep
+            the better: converged first, then lower cost).
+    max_iterations, time_limit_s: solver budget; the time limit is checked after every iteration.
+    threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
+    stop_threshold: FDDP stopping criterion (th_stop).
+    solver: "boxfddp" (torque bounds as control box) or "fddp".
+    """
+
+    knots: tuple[int, ...] | None = None
+    dt: float = 0.04
+    friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    default_friction: float = DEFAULT_FRICTION
+    friction_facets: int = 4
+    min_normal_force: float = 0.0
+    cop_margin: float = 0.1
+    joint_limit_margin: float = 0.01
+    velocity_limit_fraction: float = 0.9
+    torque_limit_fraction: float = 1.0
+    collision: bool = True
+    collision_margin: float = 0.02
+    collision_activation: float = 0.25
+    contact_damping: float = 30.0
+    armature: float = 0.05
+    initial_guess: str = "static"
+    max_iterations: int = 150
+    time_limit_s: float = 120.0
+    threads: int = 1
+    stop_threshold: float = 1e-5
+    solver: str = "boxfddp"
+    weights: DynamicWeights = field(default_factory=DynamicWeights)
+
+    def __post_init__(self):
+        if self.initial_guess not in ("static", "ik", "best"):
+            raise SpecError("DynamicOptions", "initial_guess", f"expected static, ik or best, got {self.initial_guess!r}")
+        if self.solver not in ("boxfddp", "fddp"):
+            raise SpecError("DynamicOptions", "solver", f"expected boxfddp or fddp, got {self.solver!r}")
+        if self.dt <= 0.0:
+            raise SpecError("DynamicOptions", "dt", "must be positive")
+        if self.knots is not None and any(int(k) < 2 for k in self.knots):
+            raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
+        if self.threads < 1:
+            raise SpecError("DynamicOptions", "threads", "must be at least 1")
+        object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))
+
+    def mu(self, surface_name: str) -> float:
+        return float(self.friction.get(surface_name, self.default_friction))
+
+    def to_dict(self) -> dict:
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("weights", "friction")}
+        out["knots"] = list(self.knots) if self.knots is not None else None
+        out["friction"] = dict(self.friction)
+        out["weights"] = asdict(self.weights)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "DynamicOptions":
+        data = dict(data)
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise SpecError("DynamicOptions", sorted(unknown)[0], f"unknown option (known: {', '.join(sorted(known))})")
+        weights = data.pop("weights", None)
+        if data.get("knots") is not None:
+            data["knots"] = tuple(int(k) for k in data["knots"])
+        options = cls(**data)
+        if weights is not None:
+            options = replace(options, weights=DynamicWeights(**weights))
+        return options

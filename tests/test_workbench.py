@@ -1,0 +1,283 @@
+"""Headless workbench tests: drive the server-level GUI handles as a browser would (set values, press
+buttons by calling their click callbacks) and check that the plan was recomputed and the scene
+changed; the sequence TOML writer round-trip; the dynamic job machinery against test doubles
+(tests/dynamic_standin.py) in a real spawned worker process.
+"""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+viser = pytest.importorskip("viser")
+
+from planner_core.sequence import parse_sequence  # noqa: E402
+from workbench import seqfile  # noqa: E402
+from workbench.app import build_app  # noqa: E402
+from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
+from workbench.session import Session, packaged_sequences  # noqa: E402
+
+KNEE_KNOCKER = packaged_sequences()["g1_knee_knocker"]
+PLAN_TIMEOUT_S = 30.0
+
+
+def press(button) -> None:
+    """What a browser click does: run the button's click callbacks."""
+    for callback in list(button._impl.update_cb):
+        callback(SimpleNamespace(client=None, client_id=None, target=button))
+
+
+@pytest.fixture(scope="module")
+def workbench():
+    session = Session.open(str(KNEE_KNOCKER))
+    server = viser.ViserServer(host="127.0.0.1", port=0)
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    session.wait_for(0, PLAN_TIMEOUT_S)
+    yield wb
+    wb.close()
+    server.stop()
+
+
+def settle(wb) -> None:
+    wb.session.wait_for(wb.session.generation, PLAN_TIMEOUT_S)
+
+
+# ----------------------------------------------------------------------------------------------
+# TOML writer
+
+
+def test_sequence_round_trip(tmp_path):
+    original = parse_sequence(KNEE_KNOCKER)
+    edited = seqfile.set_normal(original, 0, "LH", [-1.0, 0.2, 0.0])
+    edited = seqfile.add_seed(edited, [0.5, 0.0, 0.9], frames=["LH", "T"])
+    edited = seqfile.set_role(edited, 1, "LK", "auto")
+    path = seqfile.save_sequence(edited, tmp_path / "out.seq.toml")
+    again = parse_sequence(path)
+    assert seqfile.sequences_equal(edited, again, tol=1e-12)  # repr() floats read back exactly; normals are re-normalised
+    assert not seqfile.sequences_equal(original, again)
+
+
+def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "keep.seq.toml"
+    path.write_text("robot = 'g1'\n")
+    sequence = parse_sequence(KNEE_KNOCKER)
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(seqfile.os, "replace", broken_replace)
+    with pytest.raises(OSError):
+        seqfile.save_sequence(sequence, path)
+    assert path.read_text() == "robot = 'g1'\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.seq.toml"]
+
+
+def test_segment_edits_are_pure():
+    sequence = parse_sequence(KNEE_KNOCKER)
+    longer = seqfile.duplicate_segment(sequence, 0)
+    assert len(longer.segments) == 6 and len(sequence.segments) == 5
+    moved = seqfile.move_segment(sequence, 0, 1)
+    assert moved.segments[1] is not None and set(moved.segments[1].motion) == {"LH", "T"}
+    with pytest.raises(ValueError):
+        seqfile.delete_segment(seqfile.delete_segment(seqfile.delete_segment(seqfile.delete_segment(seqfile.delete_segment(sequence, 0), 0), 0), 0), 0)
+
+
+# ----------------------------------------------------------------------------------------------
+# GUI → plan → scene
+
+
+def test_initial_plan_is_drawn(workbench):
+    wb = workbench
+    assert wb.session.result.ok, wb.session.result.message
+    assert "plan ok" in wb.status_text and "bezier" in wb.status_text
+    assert set(wb.view.trajectory_handles) == {"T", "LF", "RF", "LK", "RK", "LH", "RH"}
+    assert len(wb.view.robot_view.handles) == wb.session.robot.visual_model.ngeoms
+    assert sum(len(h) for h in wb.view.region_handles.values()) == len(wb.session.result.plan.regions)
+
+
+def test_target_edit_replans_and_redraws(workbench):
+    wb = workbench
+    wb.editor.segment_dropdown.value = "1"
+    before_draws = wb.view.draw_count
+    before_points = np.array(wb.view.trajectory_handles["LH"].points)
+    target = np.array(wb.editor.targets["LH"].value)
+    wb.editor.targets["LH"].value = tuple(target + [0.0, 0.0, 0.04])
+    settle(wb)
+    result = wb.session.result
+    assert result.ok, result.message
+    assert np.allclose(result.sequence.segments[0].motion["LH"], target + [0, 0, 0.04])
+    assert wb.view.draw_count > before_draws
+    after_points = np.array(wb.view.trajectory_handles["LH"].points)
+    assert np.max(np.abs(after_points - before_points)) > 0.01
+    end = result.plan.trajectories["LH"].position([3.0])[0]
+    assert np.linalg.norm(end - (target + [0, 0, 0.04])) < 0.02
+    # the gizmo follows the number field
+    assert np.allclose(wb.editor.gizmos["LH"].position, target + [0, 0, 0.04])
+
+
+def test_gizmo_drag_replans(workbench):
+    wb = workbench
+    wb.editor.segment_dropdown.value = "1"
+    gizmo = wb.editor.gizmos["T"]
+    new = np.asarray(gizmo.position) + [0.02, 0.0, 0.0]
+    gizmo.position = new
+    for callback in gizmo._impl_aux.update_cb:
+        callback(SimpleNamespace(client=None, client_id=None, target=gizmo))
+    settle(wb)
+    assert np.allclose(wb.session.sequence.segments[0].motion["T"], new)
+    assert np.allclose(wb.editor.targets["T"].value, new)
+
+
+def test_infeasible_target_is_named_and_highlighted(workbench):
+    wb = workbench
+    wb.editor.segment_dropdown.value = "1"
+    good = np.array(wb.editor.targets["LH"].value)
+    wb.editor.targets["LH"].value = (0.355, 0.0, 0.2)   # inside the sill
+    settle(wb)
+    result = wb.session.result
+    assert not result.ok
+    assert "LH" in wb.status_text and "sill" in wb.status_text
+    assert "LH" in wb.view.highlighted_frames
+    assert wb.editor.roles["LH"].label.startswith("⚠")
+    wb.editor.targets["LH"].value = tuple(good)
+    settle(wb)
+    assert wb.session.result.ok and not wb.view.highlighted_frames
+
+
+def test_segment_buttons_and_roles(workbench):
+    wb = workbench
+    sequence = wb.session.sequence
+    wb.editor.segment_dropdown.value = "5"
+    press(wb.editor.duplicate_button)
+    assert len(wb.session.sequence.segments) == 6
+    assert wb.editor.segment_dropdown.value == "6"
+    wb.editor.duration.value = 1.5
+    assert wb.session.sequence.segments[5].duration == 1.5
+    wb.editor.roles["T"].value = "free"
+    assert "T" in wb.session.sequence.segments[5].free
+    press(wb.editor.up_button)
+    assert wb.session.sequence.segments[4].duration == 1.5
+    press(wb.editor.delete_button)
+    assert len(wb.session.sequence.segments) == 5
+    settle(wb)
+    assert wb.time_slider.max == pytest.approx(float(wb.session.sequence.times[-1]))
+    assert seqfile.sequences_equal(wb.session.sequence, sequence)
+
+
+def test_seed_inside_obstacle_turns_red_and_says_why(workbench):
+    wb = workbench
+    press(wb.editor.add_seed_button)
+    settle(wb)
+    index = len(wb.session.sequence.seeds) - 1
+    assert wb.session.seed_previews[index].region is not None
+    assert index in wb.view.seed_region_handles
+    wb.editor.seed_point.value = (0.355, 0.0, 0.2)
+    settle(wb)
+    assert "inside obstacle 'sill'" in wb.editor.seed_status.content
+    assert wb.view.seed_handles[index].color == (220, 30, 30)
+    assert index not in wb.view.seed_region_handles
+    press(wb.editor.delete_seed_button)
+    settle(wb)
+    assert wb.session.result.ok, wb.session.result.message
+
+
+def test_time_slider_poses_robot_and_reach(workbench):
+    wb = workbench
+    wb.reach_dropdown.value = "LH"
+    assert wb.view.reach_handle is not None
+    wb.time_slider.value = 7.5
+    torso = wb.session.result.plan.trajectories["T"].position([7.5])[0]
+    assert np.allclose(wb.view.reach_handle.position, torso)
+    assert np.allclose(wb.view.marker_handles["T"].position, torso)
+    wb.region_toggles["LH"].value = False
+    assert all(not h.visible for h in wb.view.region_handles["LH"])
+    wb.region_toggles["LH"].value = True
+
+
+def test_save_and_open(workbench, tmp_path):
+    wb = workbench
+    path = tmp_path / "mine.seq.toml"
+    wb.editor.path.value = str(path)
+    press(wb.editor.save_button)
+    assert seqfile.sequences_equal(parse_sequence(path), wb.session.sequence)
+    press(wb.editor.open_button)
+    settle(wb)
+    assert wb.session.path == path and wb.session.result.ok
+
+
+def test_plan_json_download(workbench):
+    wb = workbench
+    press(wb.json_button)
+    name, content = wb.last_download
+    import json
+
+    data = json.loads(content)
+    assert name.endswith(".plan.json") and data["version"] == 1
+    assert set(data["kinematic"]["frames"]) == set(wb.session.result.plan.trajectories)
+    assert tomllib.loads(seqfile.sequence_to_toml(wb.session.sequence))["segments"] == data["sequence"]["segments"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Dynamic job (spawned worker process, test doubles)
+
+
+def request_for(wb, kinematic=False) -> JobRequest:
+    return JobRequest(sequence_toml=seqfile.sequence_to_toml(wb.session.sequence), kinematic=kinematic)
+
+
+def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
+    wb = workbench
+    press(wb.run_button)
+    assert wb.run_button.disabled
+    started = time.perf_counter()
+    wb.time_slider.value = 1.0          # the GUI keeps answering while the job runs
+    assert time.perf_counter() - started < 0.25
+    state = wb.job.wait(60.0)
+    assert state.status == "done", state.error
+    assert state.history and state.history[-1][0] == 5
+    assert wb.source.value == "dynamic result" and wb.dynamic["q"]
+    assert "done" in wb.job_status.content
+    assert not wb.run_button.disabled
+    assert len(wb.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
+    assert np.max(wb.plots.torques.data[1]) == pytest.approx(0.2)
+    wb.source.value = "kinematic guide"
+
+
+def test_dynamic_job_cancel_within_one_second():
+    job = DynamicJob(JobRequest(sequence_toml=seqfile.sequence_to_toml(parse_sequence(KNEE_KNOCKER)), kinematic=False),
+                     target="dynamic_standin:slow_plan")
+    job.start()
+    deadline = time.monotonic() + 60.0
+    while not job.state.history and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert job.state.history, job.state.error
+    started = time.perf_counter()
+    job.cancel()
+    assert time.perf_counter() - started <= 1.0
+    assert job.state.status == "cancelled"
+    assert not job._process.is_alive()
+
+
+@pytest.mark.parametrize("target, text", [("dynamic_standin:crashing_plan", "stand-in solver exploded"),
+                                          ("dynamic_standin:dying_plan", "exited with code 3")])
+def test_crashed_dynamic_job_reports_and_server_survives(workbench, target, text):
+    wb = workbench
+    wb.dynamic_target = target
+    try:
+        press(wb.run_button)
+        state = wb.job.wait(60.0)
+        assert state.status == "failed" and text in state.error
+        assert "failed" in wb.job_status.content
+        assert not wb.run_button.disabled
+        wb.editor.duration.value = 3.1          # the workbench still plans
+        settle(wb)
+        assert wb.session.result.ok
+    finally:
+        wb.dynamic_target = "dynamic_standin:quick_plan"
+        wb.editor.duration.value = 3.0
+        settle(wb)

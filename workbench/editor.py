@@ -1,0 +1,404 @@
+"""GUI panels: the sequence editor (segments, roles, targets, normals, gizmos), IRIS seeds, and the
+robot / environment / sequence pickers with open and save.
+
+Every callback only builds an edited copy of the frozen MotionSequence (workbench.seqfile) and hands
+it to the session, which re-plans in its worker. Callbacks never raise into viser's thread pool:
+`guarded` shows the error in the status line. When the editor writes handle values itself (syncing
+the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+import traceback
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner_core.errors import PlannerError
+from planner_core.sequence import AUTO, FOOT_OF, FRAMES, parse_sequence
+
+from . import seqfile
+from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
+
+if TYPE_CHECKING:
+    from .app import Workbench
+
+GIZMO_SCALE = 0.12
+
+
+def guarded(method):
+    """Run a GUI callback; ignore it while the editor syncs; show any exception in the status."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        if self.syncing:
+            return None
+        try:
+            return method(self, *args, **kwargs)
+        except (PlannerError, ValueError, OSError) as error:
+            self.wb.set_status(f"**{method.__name__}:** {error}", error=True)
+        except Exception as error:  # a bug: show it, keep the server alive
+            traceback.print_exc()
+            self.wb.set_status(f"**internal error in {method.__name__}:** {type(error).__name__}: {error}", error=True)
+        return None
+
+    return wrapper
+
+
+def segment_label(index: int, flagged: bool = False) -> str:
+    return f"{index + 1}" + (" ⚠" if flagged else "")
+
+
+class Editor:
+    def __init__(self, wb: "Workbench", tabs):
+        self.wb = wb
+        self.server = wb.server
+        self.syncing = 0
+        self.segment = 0
+        self.seed = 0
+        self.lock = threading.RLock()
+        self.flagged_segments: set[int] = set()
+        self.flagged_frames: set[str] = set()
+        self.gizmos: dict[str, object] = {}
+        self.seed_gizmos: dict[int, object] = {}
+        gui = self.server.gui
+        with tabs.add_tab("Sequence"):
+            self.segment_dropdown = gui.add_dropdown("Segment", options=["1"], initial_value="1")
+            self.segment_dropdown.on_update(lambda _: self.on_segment_selected())
+            self.add_button = gui.add_button("Add segment", icon="plus")
+            self.add_button.on_click(lambda _: self.on_add_segment())
+            self.duplicate_button = gui.add_button("Duplicate", icon="copy")
+            self.duplicate_button.on_click(lambda _: self.on_duplicate_segment())
+            self.delete_button = gui.add_button("Delete", icon="trash", color="red")
+            self.delete_button.on_click(lambda _: self.on_delete_segment())
+            self.up_button = gui.add_button("Move earlier", icon="arrow-up")
+            self.up_button.on_click(lambda _: self.on_move_segment(-1))
+            self.down_button = gui.add_button("Move later", icon="arrow-down")
+            self.down_button.on_click(lambda _: self.on_move_segment(1))
+            self.duration = gui.add_number("Duration (s)", 1.0, min=0.1, max=60.0, step=0.1)
+            self.duration.on_update(lambda _: self.on_duration())
+            self.roles, self.targets, self.use_normals, self.normals = {}, {}, {}, {}
+            for frame in FRAMES:
+                with gui.add_folder(f"Frame {frame}", expand_by_default=frame in ("T", "LH")):
+                    options = ["fixed", "motion", "free"] + ([AUTO] if frame in FOOT_OF else [])
+                    self.roles[frame] = gui.add_dropdown("Role", options=options, initial_value="fixed")
+                    self.roles[frame].on_update(lambda _, f=frame: self.on_role(f))
+                    self.targets[frame] = gui.add_vector3("Target (m)", (0.0, 0.0, 0.0), step=0.01)
+                    self.targets[frame].on_update(lambda _, f=frame: self.on_target(f))
+                    self.use_normals[frame] = gui.add_checkbox("Approach normal", False)
+                    self.use_normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
+                    self.normals[frame] = gui.add_vector3("Normal", (0.0, 0.0, 1.0), step=0.1)
+                    self.normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
+        with tabs.add_tab("Seeds"):
+            self.seed_dropdown = gui.add_dropdown("Seed", options=["none"], initial_value="none")
+            self.seed_dropdown.on_update(lambda _: self.on_seed_selected())
+            self.seed_point = gui.add_vector3("Point (m)", (0.0, 0.0, 0.0), step=0.01)
+            self.seed_point.on_update(lambda _: self.on_seed_point())
+            self.add_seed_button = gui.add_button("Add seed", icon="plus")
+            self.add_seed_button.on_click(lambda _: self.on_add_seed())
+            self.delete_seed_button = gui.add_button("Delete seed", icon="trash", color="red")
+            self.delete_seed_button.on_click(lambda _: self.on_delete_seed())
+            self.seed_status = gui.add_markdown("No extra seeds.")
+        with tabs.add_tab("Files"):
+            sequences = list(packaged_sequences())
+            self.robot_dropdown = gui.add_dropdown("Robot", options=packaged_robots(), initial_value=None)
+            self.robot_dropdown.on_update(lambda _: self.on_robot())
+            self.env_dropdown = gui.add_dropdown("Environment", options=packaged_environments(), initial_value=None)
+            self.env_dropdown.on_update(lambda _: self.on_environment())
+            self.sequence_dropdown = gui.add_dropdown("Packaged sequence", options=["(choose)"] + sequences, initial_value="(choose)")
+            self.sequence_dropdown.on_update(lambda _: self.on_packaged_sequence())
+            self.path = gui.add_text("File", str(wb.session.path or "untitled.seq.toml"))
+            self.open_button = gui.add_button("Open", icon="folder-open")
+            self.open_button.on_click(lambda _: self.on_open())
+            self.save_button = gui.add_button("Save", icon="device-floppy")
+            self.save_button.on_click(lambda _: self.on_save())
+        self.sync()
+
+    # -- helpers ------------------------------------------------------------------------------
+    @property
+    def session(self):
+        return self.wb.session
+
+    def _edit(self, sequence) -> int:
+        generation = self.session.edit(sequence)
+        self.sync()
+        return generation
+
+    def frame_position(self, frame: str, t: float) -> np.ndarray:
+        """Where the frame is at time t in the current plan (standing position without a plan)."""
+        result = self.session.result
+        if result is not None and result.plan is not None:
+            return result.plan.trajectories[frame].position([min(t, result.plan.duration)])[0]
+        return np.asarray(self.session.robot.standing_frame_positions(self.session.scene.start)[frame])
+
+    def segment_end(self, index: int) -> float:
+        return float(self.session.sequence.times[index + 1])
+
+    # -- syncing the panels to the sequence ---------------------------------------------------
+    def sync(self) -> None:
+        """Write the current sequence into the panels (callbacks ignore these writes)."""
+        with self.lock:
+            self.syncing += 1
+            try:
+                self._sync()
+            finally:
+                self.syncing -= 1
+
+    def _sync(self) -> None:
+        sequence = self.session.sequence
+        self.segment = min(self.segment, len(sequence.segments) - 1)
+        options = [segment_label(i, i in self.flagged_segments) for i in range(len(sequence.segments))]
+        self.segment_dropdown.options = options
+        self.segment_dropdown.value = options[self.segment]
+        segment = sequence.segments[self.segment]
+        self.duration.value = float(segment.duration)
+        end = self.segment_end(self.segment)
+        for frame in FRAMES:
+            role = segment.role(frame)
+            value = segment.motion.get(frame)
+            if isinstance(value, str):
+                role = AUTO
+            self.roles[frame].value = role
+            self.roles[frame].label = ("⚠ Role" if frame in self.flagged_frames else "Role")
+            target = value if (value is not None and not isinstance(value, str)) else self.frame_position(frame, end)
+            self.targets[frame].value = tuple(float(v) for v in target)
+            self.targets[frame].disabled = role != "motion"
+            has_normal = frame in segment.normals
+            self.use_normals[frame].value = has_normal
+            self.use_normals[frame].disabled = role != "motion"
+            if has_normal:
+                self.normals[frame].value = tuple(float(v) for v in segment.normals[frame])
+            self.normals[frame].disabled = not has_normal
+        self._sync_gizmos(segment)
+        seeds = sequence.seeds
+        seed_options = [f"seed {i + 1}" for i in range(len(seeds))] or ["none"]
+        self.seed = min(self.seed, max(len(seeds) - 1, 0))
+        self.seed_dropdown.options = seed_options
+        self.seed_dropdown.value = seed_options[self.seed]
+        if seeds:
+            self.seed_point.value = tuple(float(v) for v in seeds[self.seed].point)
+        self.seed_point.disabled = not seeds
+        self.delete_seed_button.disabled = not seeds
+        self._sync_seed_gizmos(seeds)
+        robot_name = Path(sequence.robot).stem if sequence.robot.endswith(".toml") else sequence.robot
+        if robot_name in self.robot_dropdown.options:
+            self.robot_dropdown.value = robot_name
+        env_name = Path(sequence.environment).stem if sequence.environment.endswith(".toml") else sequence.environment
+        if env_name in self.env_dropdown.options:
+            self.env_dropdown.value = env_name
+
+    def _sync_gizmos(self, segment) -> None:
+        wanted = {f: np.asarray(v, dtype=float) for f, v in segment.motion.items() if not isinstance(v, str)}
+        for frame in list(self.gizmos):
+            if frame not in wanted:
+                self.gizmos.pop(frame).remove()
+        for frame, target in wanted.items():
+            gizmo = self.gizmos.get(frame)
+            if gizmo is None:
+                gizmo = self.server.scene.add_transform_controls(
+                    f"/gizmos/target_{frame}", scale=GIZMO_SCALE, disable_rotations=True, position=target,
+                )
+                gizmo.on_update(lambda _, f=frame: self.on_gizmo(f))
+                self.gizmos[frame] = gizmo
+            elif not np.allclose(gizmo.position, target):
+                gizmo.position = target
+
+    def _sync_seed_gizmos(self, seeds) -> None:
+        for index in list(self.seed_gizmos):
+            if index >= len(seeds):
+                self.seed_gizmos.pop(index).remove()
+        for index, seed in enumerate(seeds):
+            gizmo = self.seed_gizmos.get(index)
+            if gizmo is None:
+                gizmo = self.server.scene.add_transform_controls(
+                    f"/gizmos/seed_{index}", scale=GIZMO_SCALE, disable_rotations=True, position=np.asarray(seed.point),
+                )
+                gizmo.on_update(lambda _, i=index: self.on_seed_gizmo(i))
+                self.seed_gizmos[index] = gizmo
+            elif not np.allclose(gizmo.position, seed.point):
+                gizmo.position = np.asarray(seed.point)
+
+    def flag(self, segments: set[int], frames: set[str]) -> None:
+        """Mark the segments and frames an infeasibility names (cleared with empty sets)."""
+        if segments == self.flagged_segments and frames == self.flagged_frames:
+            return
+        self.flagged_segments, self.flagged_frames = set(segments), set(frames)
+        self.sync()
+
+    def show_seed_status(self, previews) -> None:
+        lines = []
+        for index, preview in sorted(previews.items()):
+            if preview.problem:
+                lines.append(f"- <span style='color:#dc1e1e'>seed {index + 1}: {preview.problem}</span>")
+            else:
+                lines.append(f"- seed {index + 1}: region of {1e3 * preview.region.volume:.0f} L")
+        self.seed_status.content = "\n".join(lines) if lines else "No extra seeds."
+
+    # -- segment callbacks --------------------------------------------------------------------
+    @guarded
+    def on_segment_selected(self) -> None:
+        with self.lock:
+            self.segment = self.segment_dropdown.options.index(self.segment_dropdown.value)
+            self.sync()
+
+    @guarded
+    def on_add_segment(self) -> None:
+        with self.lock:
+            self.segment += 1
+            self._edit(seqfile.add_segment(self.session.sequence, self.segment - 1))
+
+    @guarded
+    def on_duplicate_segment(self) -> None:
+        with self.lock:
+            sequence = seqfile.duplicate_segment(self.session.sequence, self.segment)
+            self.segment += 1
+            self._edit(sequence)
+
+    @guarded
+    def on_delete_segment(self) -> None:
+        with self.lock:
+            sequence = seqfile.delete_segment(self.session.sequence, self.segment)
+            self.segment = max(0, self.segment - 1)
+            self._edit(sequence)
+
+    @guarded
+    def on_move_segment(self, offset: int) -> None:
+        with self.lock:
+            sequence = seqfile.move_segment(self.session.sequence, self.segment, offset)
+            self.segment = min(max(self.segment + offset, 0), len(sequence.segments) - 1)
+            self._edit(sequence)
+
+    @guarded
+    def on_duration(self) -> None:
+        with self.lock:
+            value = float(self.duration.value)
+            if value != self.session.sequence.segments[self.segment].duration:
+                self._edit(seqfile.set_duration(self.session.sequence, self.segment, value))
+
+    @guarded
+    def on_role(self, frame: str) -> None:
+        with self.lock:
+            role = self.roles[frame].value
+            segment = self.session.sequence.segments[self.segment]
+            current = AUTO if isinstance(segment.motion.get(frame), str) else segment.role(frame)
+            if role == current:
+                return
+            target = np.asarray(self.targets[frame].value, dtype=float) if role == "motion" else None
+            self._edit(seqfile.set_role(self.session.sequence, self.segment, frame, role, target))
+
+    @guarded
+    def on_target(self, frame: str) -> None:
+        self.set_target(frame, np.asarray(self.targets[frame].value, dtype=float))
+
+    def set_target(self, frame: str, target: np.ndarray) -> int | None:
+        with self.lock:
+            segment = self.session.sequence.segments[self.segment]
+            value = segment.motion.get(frame)
+            if value is None or isinstance(value, str):
+                return None
+            if np.allclose(value, target, rtol=0.0, atol=1e-12):
+                return None
+            return self._edit(seqfile.set_target(self.session.sequence, self.segment, frame, target))
+
+    @guarded
+    def on_gizmo(self, frame: str) -> None:
+        gizmo = self.gizmos.get(frame)
+        if gizmo is not None:
+            self.set_target(frame, np.asarray(gizmo.position, dtype=float))
+
+    @guarded
+    def on_normal(self, frame: str) -> None:
+        with self.lock:
+            normal = np.asarray(self.normals[frame].value, dtype=float) if self.use_normals[frame].value else None
+            segment = self.session.sequence.segments[self.segment]
+            old = segment.normals.get(frame)
+            if (normal is None and old is None) or (normal is not None and old is not None and np.allclose(old, normal / np.linalg.norm(normal))):
+                return
+            self._edit(seqfile.set_normal(self.session.sequence, self.segment, frame, normal))
+
+    # -- seeds --------------------------------------------------------------------------------
+    @guarded
+    def on_seed_selected(self) -> None:
+        with self.lock:
+            if self.seed_dropdown.value in self.seed_dropdown.options and self.seed_dropdown.value != "none":
+                self.seed = self.seed_dropdown.options.index(self.seed_dropdown.value)
+            self.sync()
+
+    @guarded
+    def on_add_seed(self) -> None:
+        with self.lock:
+            point = self.frame_position("T", self.wb.time) + np.array([0.15, 0.0, 0.0])
+            self.seed = len(self.session.sequence.seeds)
+            self._edit(seqfile.add_seed(self.session.sequence, point))
+
+    @guarded
+    def on_delete_seed(self) -> None:
+        with self.lock:
+            if not self.session.sequence.seeds:
+                return
+            sequence = seqfile.delete_seed(self.session.sequence, self.seed)
+            self.seed = max(0, self.seed - 1)
+            self._edit(sequence)
+
+    def move_seed(self, index: int, point: np.ndarray) -> int | None:
+        with self.lock:
+            seeds = self.session.sequence.seeds
+            if index >= len(seeds) or np.allclose(seeds[index].point, point, rtol=0.0, atol=1e-12):
+                return None
+            self.seed = index
+            return self._edit(seqfile.move_seed(self.session.sequence, index, point))
+
+    @guarded
+    def on_seed_point(self) -> None:
+        self.move_seed(self.seed, np.asarray(self.seed_point.value, dtype=float))
+
+    @guarded
+    def on_seed_gizmo(self, index: int) -> None:
+        gizmo = self.seed_gizmos.get(index)
+        if gizmo is not None:
+            self.move_seed(index, np.asarray(gizmo.position, dtype=float))
+
+    # -- files --------------------------------------------------------------------------------
+    @guarded
+    def on_robot(self) -> None:
+        name = self.robot_dropdown.value
+        if name and name != Path(self.session.sequence.robot).stem:
+            self.wb.switch_inputs(seqfile.set_robot_environment(self.session.sequence, robot=name))
+
+    @guarded
+    def on_environment(self) -> None:
+        name = self.env_dropdown.value
+        if name and name != Path(self.session.sequence.environment).stem:
+            self.wb.switch_inputs(seqfile.set_robot_environment(self.session.sequence, environment=name))
+
+    @guarded
+    def on_packaged_sequence(self) -> None:
+        name = self.sequence_dropdown.value
+        if name in packaged_sequences():
+            self.open_path(resolve_sequence_path(name))
+
+    @guarded
+    def on_open(self) -> None:
+        self.open_path(Path(self.path.value).expanduser())
+
+    def open_path(self, path: Path) -> None:
+        sequence = parse_sequence(path)
+        with self.lock:
+            self.segment = self.seed = 0
+            self.syncing += 1
+            try:
+                self.path.value = str(path)
+            finally:
+                self.syncing -= 1
+        self.wb.switch_inputs(sequence)
+        self.wb.set_status(f"opened {path}")
+
+    @guarded
+    def on_save(self) -> Path:
+        path = Path(self.path.value).expanduser()
+        saved = seqfile.save_sequence(self.session.sequence, path)
+        self.wb.set_status(f"saved {saved}")
+        return saved

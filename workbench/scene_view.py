@@ -1,0 +1,325 @@
+"""Drawing into the viser scene: robot meshes, obstacles, surfaces, IRIS regions, reach polytopes,
+Bézier trajectories with region-change knots, targets and seeds. Reads planner_core results; plans
+nothing. Every batch of updates runs inside `server.atomic()`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import viser
+
+from planner_core.geometry import quat_wxyz_from_xyzw
+from planner_core.kinematic import KinematicPlan
+from planner_core.robot import Robot
+from planner_core.scene import Scene
+from planner_core.sequence import FRAMES, MotionSequence
+
+from .colors import ERROR_COLOR, FRAME_COLORS, OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
+
+SURFACE_HALF_SIZE = 0.3   # m, drawn extent of a contact surface patch
+SAMPLES_PER_SECOND = 40   # trajectory polyline density
+MARKER_RADIUS = 0.02      # m
+ROBOT_DEFAULT_COLOR = (180, 180, 190)
+
+
+def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """A square of side 2·half in the plane (point, normal), lifted 1 mm along the normal."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    centre = point + 1e-3 * normal
+    vertices = np.array([centre + half * (su * u + sv * v) for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    return vertices, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
+
+
+def wxyz_from_rotation(rotation: np.ndarray) -> np.ndarray:
+    return quat_wxyz_from_xyzw(pin.Quaternion(np.asarray(rotation)).coeffs())
+
+
+def polyline_segments(points: np.ndarray) -> np.ndarray:
+    """(n, 3) points → (n-1, 2, 3) segments for add_line_segments."""
+    return np.stack([points[:-1], points[1:]], axis=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Robot
+
+
+class RobotView:
+    """The robot's visual meshes (Pinocchio visual model), posed with updateGeometryPlacements."""
+
+    def __init__(self, server: viser.ViserServer, robot: Robot, root: str = "/robot"):
+        import trimesh
+
+        self.server, self.robot, self.root = server, robot, root
+        self.data = robot.model.createData()       # our own Data: never shared with another thread
+        self.geometry_data = pin.GeometryData(robot.visual_model)
+        self.handles = []
+        cache: dict[str, trimesh.Trimesh] = {}
+        for index, geometry in enumerate(robot.visual_model.geometryObjects):
+            mesh = self._mesh(geometry, cache, trimesh)
+            if mesh is None:
+                self.handles.append(None)
+                continue
+            rgba = np.asarray(geometry.meshColor, dtype=float)
+            color = tuple(int(255 * c) for c in rgba[:3]) if rgba[3] > 0 and np.any(rgba[:3] > 0.25) else ROBOT_DEFAULT_COLOR
+            handle = server.scene.add_mesh_simple(
+                f"{root}/{index}_{geometry.name}", mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32),
+                color=color, flat_shading=False,
+            )
+            self.handles.append(handle)
+        self.q = None
+
+    @staticmethod
+    def _mesh(geometry, cache, trimesh):
+        path = getattr(geometry, "meshPath", "") or ""
+        scale = np.asarray(getattr(geometry, "meshScale", np.ones(3)), dtype=float)
+        if path and Path(path).exists():
+            if path not in cache:
+                cache[path] = trimesh.load(path, force="mesh")
+            mesh = cache[path].copy()
+            mesh.apply_scale(scale)
+            return mesh
+        shape = geometry.geometry
+        name = type(shape).__name__
+        if name == "Box":
+            return trimesh.creation.box(extents=2.0 * np.asarray(shape.halfSide))
+        if name == "Sphere":
+            return trimesh.creation.icosphere(radius=float(shape.radius), subdivisions=2)
+        if name == "Cylinder":
+            return trimesh.creation.cylinder(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
+        if name == "Capsule":
+            return trimesh.creation.capsule(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
+        return None
+
+    def pose(self, q: np.ndarray) -> None:
+        q = np.asarray(q, dtype=float)
+        self.q = q
+        pin.forwardKinematics(self.robot.model, self.data, q)
+        pin.updateGeometryPlacements(self.robot.model, self.data, self.robot.visual_model, self.geometry_data)
+        with self.server.atomic():
+            for handle, placement in zip(self.handles, self.geometry_data.oMg):
+                if handle is None:
+                    continue
+                handle.position = placement.translation.copy()
+                handle.wxyz = wxyz_from_rotation(placement.rotation)
+
+    def remove(self) -> None:
+        for handle in self.handles:
+            if handle is not None:
+                handle.remove()
+        self.handles = []
+
+
+def guide_configuration(robot: Robot, scene: Scene, plan: KinematicPlan | None, t: float) -> np.ndarray:
+    """The configuration drawn for the kinematic guide: the standing pose carried by the torso's
+    displacement along its planned trajectory (the kinematic stage plans frame positions, not joints;
+    the dynamic result, when there is one, is drawn instead)."""
+    q = robot.standing_configuration(scene.start)
+    if plan is not None:
+        torso = plan.trajectories["T"]
+        q[:3] += torso.position([t])[0] - torso.position([0.0])[0]
+    return q
+
+
+def interpolate_configuration(model: pin.Model, times: np.ndarray, qs: np.ndarray, t: float) -> np.ndarray:
+    """q(t) from the dynamic knots, with pin.interpolate between neighbours."""
+    times = np.asarray(times, dtype=float)
+    if t <= times[0]:
+        return np.asarray(qs[0], dtype=float)
+    if t >= times[-1]:
+        return np.asarray(qs[-1], dtype=float)
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    span = times[k + 1] - times[k]
+    alpha = 0.0 if span <= 0 else (t - times[k]) / span
+    return pin.interpolate(model, np.asarray(qs[k], dtype=float), np.asarray(qs[k + 1], dtype=float), alpha)
+
+
+# ----------------------------------------------------------------------------------------------
+# Scene, plan, seeds
+
+
+@dataclass
+class SceneView:
+    """Every scene node the workbench draws, by name. One per server (shared by all tabs)."""
+
+    server: viser.ViserServer
+    region_visible: dict[str, bool] = field(default_factory=lambda: {f: True for f in FRAMES})
+    reach_frame: str | None = None
+    plan: KinematicPlan | None = None
+    robot_view: RobotView | None = None
+    region_handles: dict[str, list] = field(default_factory=dict)
+    trajectory_handles: dict[str, object] = field(default_factory=dict)
+    knot_handles: dict[str, object] = field(default_factory=dict)
+    marker_handles: dict[str, object] = field(default_factory=dict)
+    seed_handles: dict[int, object] = field(default_factory=dict)
+    seed_region_handles: dict[int, object] = field(default_factory=dict)
+    target_handles: list = field(default_factory=list)
+    reach_handle: object = None
+    reach_polytopes: dict | None = None
+    highlighted_frames: set = field(default_factory=set)
+    draw_count: int = 0            # completed plan draws (tests/bench watch it)
+    last_draw_at: float = 0.0      # perf_counter when the latest trajectory was sent
+    lock: threading.RLock = field(default_factory=threading.RLock)
+
+    # -- static scene -------------------------------------------------------------------------
+    def draw_environment(self, scene: Scene) -> None:
+        server = self.server
+        with self.lock, server.atomic():
+            server.scene.add_frame("/environment", show_axes=False)
+            for obstacle in scene.obstacles:
+                vertices, faces = obstacle.polytope.faces()
+                server.scene.add_mesh_simple(
+                    f"/environment/obstacles/{obstacle.name}", vertices, faces, color=OBSTACLE_COLOR, flat_shading=True
+                )
+            for surface in scene.surfaces:
+                vertices, faces = surface_patch(surface.point, surface.normal, SURFACE_HALF_SIZE)
+                server.scene.add_mesh_simple(
+                    f"/environment/surfaces/{surface.name}", vertices, faces, color=SURFACE_COLOR, opacity=0.35, side="double"
+                )
+
+    def clear_environment(self) -> None:
+        with self.lock:
+            self.server.scene.remove_by_name("/environment") if hasattr(self.server.scene, "remove_by_name") else None
+
+    def set_robot(self, robot: Robot) -> None:
+        with self.lock:
+            if self.robot_view is not None:
+                self.robot_view.remove()
+            self.robot_view = RobotView(self.server, robot)
+
+    # -- plan ---------------------------------------------------------------------------------
+    def draw_plan(self, plan: KinematicPlan, sequence: MotionSequence, highlight: set[str] = frozenset()) -> None:
+        """Regions per frame, trajectories, region-change knots and targets of `plan`."""
+        import time
+
+        server = self.server
+        with self.lock, server.atomic():
+            self.plan = plan
+            for handles in self.region_handles.values():
+                for handle in handles:
+                    handle.remove()
+            self.region_handles = {}
+            for frame in FRAMES:
+                color = FRAME_COLORS[frame]
+                handles = []
+                for region_id in plan.frame_regions.get(frame, ()):
+                    vertices, faces = plan.regions[region_id].polytope.faces()
+                    handles.append(server.scene.add_mesh_simple(
+                        f"/regions/{frame}/{region_id}", vertices, faces, color=color, opacity=0.12,
+                        flat_shading=True, visible=self.region_visible.get(frame, True),
+                    ))
+                self.region_handles[frame] = handles
+                trajectory = plan.trajectories[frame]
+                count = max(2, int(SAMPLES_PER_SECOND * plan.duration) + 1)
+                points = trajectory.position(np.linspace(0.0, plan.duration, count))
+                line_color = ERROR_COLOR if frame in highlight else color
+                self.trajectory_handles[frame] = server.scene.add_line_segments(
+                    f"/trajectories/{frame}", polyline_segments(points), colors=line_color, thickness=0.006 if frame not in highlight else 0.014
+                )
+                knots = [piece.t0 for previous, piece in zip(trajectory.pieces, trajectory.pieces[1:]) if piece.region != previous.region]
+                if knots:
+                    self.knot_handles[frame] = server.scene.add_point_cloud(
+                        f"/knots/{frame}", trajectory.position(knots).astype(np.float32), colors=color,
+                        point_size=0.035, point_shape="diamond",
+                    )
+                elif frame in self.knot_handles:
+                    self.knot_handles.pop(frame).remove()
+            self._draw_targets(plan, sequence, highlight)
+            self.highlighted_frames = set(highlight)
+            self.draw_count += 1
+            self.last_draw_at = time.perf_counter()
+
+    def _draw_targets(self, plan: KinematicPlan, sequence: MotionSequence, highlight) -> None:
+        for handle in self.target_handles:
+            handle.remove()
+        self.target_handles = []
+        for j, targets in enumerate(plan.planned.targets):
+            for frame, target in targets.items():
+                color = ERROR_COLOR if frame in highlight else FRAME_COLORS[frame]
+                self.target_handles.append(self.server.scene.add_box(
+                    f"/targets/{j}/{frame}", dimensions=(0.03, 0.03, 0.03), color=color, position=np.asarray(target),
+                ))
+
+    def highlight_error(self, frames: set[str]) -> None:
+        """Mark the named frames' trajectories red (the last good plan stays drawn)."""
+        with self.lock, self.server.atomic():
+            for frame, handle in list(self.trajectory_handles.items()):
+                color = ERROR_COLOR if frame in frames else FRAME_COLORS[frame]
+                if self.plan is not None:
+                    count = max(2, int(SAMPLES_PER_SECOND * self.plan.duration) + 1)
+                    points = self.plan.trajectories[frame].position(np.linspace(0.0, self.plan.duration, count))
+                    self.trajectory_handles[frame] = self.server.scene.add_line_segments(
+                        f"/trajectories/{frame}", polyline_segments(points), colors=color, thickness=0.014 if frame in frames else 0.006
+                    )
+            self.highlighted_frames = set(frames)
+
+    def set_region_visible(self, frame: str, visible: bool) -> None:
+        with self.lock:
+            self.region_visible[frame] = visible
+            for handle in self.region_handles.get(frame, []):
+                handle.visible = visible
+
+    # -- time ---------------------------------------------------------------------------------
+    def show_time(self, t: float, q: np.ndarray | None) -> None:
+        """Pose the robot (q) and move the frame markers and the reach polytope to time t."""
+        with self.lock, self.server.atomic():
+            if self.robot_view is not None and q is not None:
+                self.robot_view.pose(q)
+            if self.plan is None:
+                return
+            positions = {f: self.plan.trajectories[f].position([t])[0] for f in FRAMES}
+            for frame, position in positions.items():
+                handle = self.marker_handles.get(frame)
+                if handle is None:
+                    self.marker_handles[frame] = self.server.scene.add_icosphere(
+                        f"/markers/{frame}", radius=MARKER_RADIUS, color=FRAME_COLORS[frame], position=position
+                    )
+                else:
+                    handle.position = position
+            if self.reach_handle is not None:
+                self.reach_handle.position = positions["T"]
+
+    def set_reach(self, frame: str | None, polytopes: dict | None, t: float) -> None:
+        """Draw frame's reach polytope (relative to the torso) around the torso at time t."""
+        with self.lock:
+            if self.reach_handle is not None:
+                self.reach_handle.remove()
+                self.reach_handle = None
+            self.reach_frame = frame
+            if frame is None or polytopes is None or frame not in polytopes:
+                return
+            vertices, faces = polytopes[frame].faces()
+            torso = self.plan.trajectories["T"].position([t])[0] if self.plan is not None else np.zeros(3)
+            self.reach_handle = self.server.scene.add_mesh_simple(
+                "/reach", vertices, faces, color=FRAME_COLORS[frame], opacity=0.25, wireframe=False,
+                flat_shading=True, position=torso,
+            )
+
+    # -- seeds --------------------------------------------------------------------------------
+    def draw_seeds(self, previews: dict) -> None:
+        """Seed markers (red when the seed cannot grow a region) and their preview regions."""
+        with self.lock, self.server.atomic():
+            for index in list(self.seed_handles):
+                if index not in previews:
+                    self.seed_handles.pop(index).remove()
+            for index in list(self.seed_region_handles):
+                if index not in previews or previews[index].region is None:
+                    self.seed_region_handles.pop(index).remove()
+            for index, preview in previews.items():
+                color = ERROR_COLOR if preview.problem else REGION_COLOR
+                self.seed_handles[index] = self.server.scene.add_icosphere(
+                    f"/seeds/{index}/marker", radius=0.025, color=color, position=preview.point
+                )
+                if preview.region is not None:
+                    vertices, faces = preview.region.polytope.faces()
+                    self.seed_region_handles[index] = self.server.scene.add_mesh_simple(
+                        f"/seeds/{index}/region", vertices, faces, color=REGION_COLOR, opacity=0.18, flat_shading=True
+                    )
