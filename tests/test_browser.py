@@ -6,6 +6,7 @@ render, edits a target in the GUI, waits for the new plan's status, starts and c
 from __future__ import annotations
 
 import shutil
+import os
 import socket
 import time
 from pathlib import Path
@@ -18,7 +19,9 @@ pytestmark = pytest.mark.browser
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
         "--disable-background-networking", "--disable-component-update", "--no-first-run"]
-SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "workbench.png"
+#: Where the screenshot goes: pytest's temporary folder, or $MCPLAN_SCREENSHOT (the README's
+#: docs/workbench.png is refreshed with MCPLAN_SCREENSHOT=docs/workbench.png pytest -m browser).
+SCREENSHOT_ENV = "MCPLAN_SCREENSHOT"
 
 
 def free_port() -> int:
@@ -59,7 +62,7 @@ def wait_until(predicate, timeout: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def test_browser_session(served):
+def test_browser_session(served, tmp_path):
     wb, port, playwright = served
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
@@ -84,7 +87,8 @@ def test_browser_session(served):
             page.get_by_text(result.message.split(";")[0]).first.wait_for(timeout=15_000)
             page.wait_for_timeout(1500)
             SCREENSHOT.parent.mkdir(exist_ok=True)
-            page.screenshot(path=str(SCREENSHOT))
+            screenshot = Path(os.environ.get(SCREENSHOT_ENV, tmp_path / "workbench.png"))
+            page.screenshot(path=str(screenshot))
 
             # start and cancel a dynamic job
             page.get_by_role("tab", name="Dynamics").click()

@@ -24,7 +24,7 @@ from .editor import Editor, guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
 from .cli import DEFAULT_HOST, DEFAULT_PORT
 from .plots import Plots
-from .scene_view import SceneView, guide_configuration, interpolate_configuration
+from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, guide_configuration, interpolate_configuration
 from .seqfile import sequence_to_toml
 from .session import PlanResult, Session, packaged_sequences
 
@@ -78,7 +78,7 @@ class Workbench:
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}
                 for frame in FRAMES:
-                    toggle = gui.add_checkbox(f"{frame} regions", initial_value=True)
+                    toggle = gui.add_checkbox(f"{frame} regions", initial_value=frame in DEFAULT_VISIBLE_REGIONS)
                     toggle.on_update(lambda _, f=frame: self.on_region_toggle(f))
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
@@ -291,6 +291,9 @@ class Workbench:
 
 def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
     """Populate `server` with the workbench for `session`; returns the shared state."""
+    # three-quarter view from behind-left of the start, looking at the door
+    server.initial_camera.position = (-1.6, -2.0, 1.7)
+    server.initial_camera.look_at = (0.4, 0.0, 0.7)
     return Workbench(server, session, dynamic_target=dynamic_target)
 
 

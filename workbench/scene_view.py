@@ -52,6 +52,12 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
 # Robot
 
 
+#: Frames whose regions are shown when the page opens (all of them at once hide the robot).
+DEFAULT_VISIBLE_REGIONS = frozenset({"LF"})
+#: Visual meshes are decimated to at most this many triangles each (fast-simplification).
+MAX_FACES_PER_MESH = 1500
+
+
 class RobotView:
     """The robot's visual meshes (Pinocchio visual model), posed with updateGeometryPlacements."""
 
@@ -83,7 +89,10 @@ class RobotView:
         scale = np.asarray(getattr(geometry, "meshScale", np.ones(3)), dtype=float)
         if path and Path(path).exists():
             if path not in cache:
-                cache[path] = trimesh.load(path, force="mesh")
+                mesh = trimesh.load(path, force="mesh")
+                if len(mesh.faces) > MAX_FACES_PER_MESH:  # G1 ships 290k faces: too many for software WebGL
+                    mesh = mesh.simplify_quadric_decimation(face_count=MAX_FACES_PER_MESH)
+                cache[path] = mesh
             mesh = cache[path].copy()
             mesh.apply_scale(scale)
             return mesh
@@ -151,7 +160,7 @@ class SceneView:
     """Every scene node the workbench draws, by name. One per server (shared by all tabs)."""
 
     server: viser.ViserServer
-    region_visible: dict[str, bool] = field(default_factory=lambda: {f: True for f in FRAMES})
+    region_visible: dict[str, bool] = field(default_factory=lambda: {f: f in DEFAULT_VISIBLE_REGIONS for f in FRAMES})
     reach_frame: str | None = None
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
@@ -214,7 +223,7 @@ class SceneView:
                     vertices, faces = plan.regions[region_id].polytope.faces()
                     handles.append(server.scene.add_mesh_simple(
                         f"/regions/{frame}/{region_id}", vertices, faces, color=color, opacity=0.12,
-                        flat_shading=True, visible=self.region_visible.get(frame, True),
+                        flat_shading=True, visible=self.region_visible[frame],
                     ))
                 self.region_handles[frame] = handles
                 trajectory = plan.trajectories[frame]
