@@ -86,9 +86,9 @@ def test_browser_session(served, tmp_path):
             assert np.isclose(wb.session.sequence.segments[0].motion["T"][0], 0.14)
             page.get_by_text(result.message.split(";")[0]).first.wait_for(timeout=15_000)
             page.wait_for_timeout(1500)
-            SCREENSHOT.parent.mkdir(exist_ok=True)
             screenshot = Path(os.environ.get(SCREENSHOT_ENV, tmp_path / "workbench.png"))
             page.screenshot(path=str(screenshot))
+            assert screenshot.stat().st_size > 10_000  # a rendered page, not a blank one
 
             # start and cancel a dynamic job
             page.get_by_role("tab", name="Dynamics").click()
