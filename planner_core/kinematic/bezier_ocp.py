@@ -41,8 +41,10 @@ from .timing import PieceSpec
 
 @dataclass(frozen=True)
 class BezierOptions:
-    #: Degree of every Bézier piece (7: two free control points between rest conditions).
-    order: int = 7
+    #: Degree of every Bézier piece. 6 is the lowest that leaves a free control point between rest
+    #: conditions (zero velocity and acceleration) at both ends; 7 leaves two, at ~25 % more solve
+    #: time. Every shipped sequence plans and verifies with either.
+    order: int = 6
     #: Weights α_d of the squared d-th derivative in the cost, d = 1, 2, 3 (jerk by default).
     derivative_weights: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
@@ -73,11 +75,12 @@ def resolve_known(planned: PlannedSequence, key: tuple) -> np.ndarray:
     return np.asarray(planned.start[frame] if kind == "start" else planned.targets[segment][frame])
 
 
-def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int):
+def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int, boundaries: np.ndarray):
     """Sparse S_a, S_b mapping stacked control points of two chains to the control points of both
     restricted to each interval between breakpoints of either; and each interval's segment.
 
-    Where both pieces are fixed (constant) one restricted point stands for all of them."""
+    Where both pieces are fixed (constant) one restricted point stands for all of them. Rows are
+    labelled with the segment (of `boundaries`, the sequence's times) holding their interval."""
     times = np.unique(np.round([p.t0 for p in a] + [p.t1 for p in a] + [p.t0 for p in b] + [p.t1 for p in b], 12))
     n1 = order + 1
     rows_a, rows_b, segments = [], [], []
@@ -97,7 +100,8 @@ def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int):
             blocks.append(block)
         rows_a.append(blocks[0])
         rows_b.append(blocks[1])
-        segments.extend([a[indices[0]].segment] * rows)
+        segment = int(np.clip(np.searchsorted(boundaries, mid) - 1, 0, len(boundaries) - 2))
+        segments.extend([segment] * rows)
     return sp.vstack(rows_a).tocsr(), sp.vstack(rows_b).tocsr(), np.array(segments)
 
 
@@ -155,7 +159,7 @@ def build_bezier(
             families.add("region", frame, "linear", Y[rows] @ regions[region].A.T, regions[region].b[None, :],
                          [chain[r // n1].segment for r in rows])
         if frame != "T":
-            S_f, S_T, segments = breakpoint_restrictions(chain, pieces["T"], order)
+            S_f, S_T, segments = breakpoint_restrictions(chain, pieces["T"], order, planned.sequence.times)
             relative = cp.Variable((S_f.shape[0], 3), name=f"relative_{frame}")
             hard.append(relative == S_f @ Y - S_T @ control["T"])
             polytope = reach[frame]
@@ -189,7 +193,7 @@ def build_bezier(
         hard.append(Y[rows] == known[frame])
 
     for knee, foot in FOOT_OF.items():
-        S_F, S_K, segments = breakpoint_restrictions(pieces[foot], pieces[knee], order)
+        S_F, S_K, segments = breakpoint_restrictions(pieces[foot], pieces[knee], order, planned.sequence.times)
         link = cp.Variable((S_F.shape[0], 3), name=f"link_{foot}")
         hard.append(link == S_F @ control[foot] - S_K @ control[knee])
         families.add("rigid link", foot, "norm", link, link_length[foot], segments)

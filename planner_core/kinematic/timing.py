@@ -59,8 +59,21 @@ def distribute_time(
             bounds[-1] = times[j + 1]
             for k, (region, _) in enumerate(runs):
                 frame_pieces.append(PieceSpec(frame, j, float(bounds[k]), float(bounds[k + 1]), int(region), role, k == len(runs) - 1))
-        pieces[frame] = frame_pieces
+        pieces[frame] = merge_fixed(frame_pieces)
     return pieces
+
+
+def merge_fixed(pieces: list[PieceSpec]) -> list[PieceSpec]:
+    """One constant piece for consecutive fixed segments in the same region: the frame does not
+    move, and fewer pieces mean fewer breakpoints and rows in the Bézier OCP."""
+    merged: list[PieceSpec] = []
+    for piece in pieces:
+        previous = merged[-1] if merged else None
+        if previous is not None and previous.role == piece.role == "fixed" and previous.region == piece.region:
+            merged[-1] = PieceSpec(previous.frame, previous.segment, previous.t0, piece.t1, previous.region, "fixed", True)
+        else:
+            merged.append(piece)
+    return merged
 
 
 def merge_short(runs: list[list], tol: float) -> list[list]:
