@@ -124,6 +124,8 @@ def shortest_region_path(frame_regions: FrameRegions, start: np.ndarray, goal: n
 def connect(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray, attempts: int, segment: int) -> list[int]:
     """Region path from start to goal, adding bridging seeds between them until one exists."""
     path = shortest_region_path(frame_regions, start, goal)
+    if path is not None:
+        return path
     tried = 0
     candidates = bridge_candidates(frame_regions.scene, start, goal)
     while path is None and tried < attempts and candidates:
