@@ -311,17 +311,23 @@ def box_distance(point: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> flo
     return float(np.linalg.norm(np.maximum(np.maximum(lower - point, point - upper), 0.0)))
 
 
-@settings(max_examples=25, deadline=None)
-@given(boxes=boxes, seed_fraction=st.tuples(unit, unit, unit))
-def test_random_box_scenes_give_valid_obstacle_free_regions(boxes, seed_fraction):
+def box_scene(boxes) -> Scene:
+    """A scene of axis boxes given as (centre in domain halves, size) pairs."""
     obstacles = []
     for i, (centre, size) in enumerate(boxes):
         lower = np.array(centre) * (DOMAIN_UPPER / 2.0) - np.array(size) / 2
         obstacles.append(Obstacle(f"box{i}", "box", Polytope.box(lower, lower + np.array(size))))
-    scene = Scene(
+    return Scene(
         name="random_boxes", description="", path=None, domain=Polytope.box(DOMAIN_LOWER, DOMAIN_UPPER),
         obstacles=tuple(obstacles), surfaces=(), start=Start(xy=np.zeros(2), yaw=0.0), seeds=(),
     )
+
+
+@settings(max_examples=25, deadline=None)
+@given(boxes=boxes, seed_fraction=st.tuples(unit, unit, unit))
+def test_random_box_scenes_give_valid_obstacle_free_regions(boxes, seed_fraction):
+    scene = box_scene(boxes)
+    obstacles = scene.obstacles
     seed = DOMAIN_LOWER + np.array(seed_fraction) * (DOMAIN_UPPER - DOMAIN_LOWER)
     # free seeds only, at least 1 mm from every box and from the domain boundary
     assume(min(box_distance(seed, o.vertices.min(axis=0), o.vertices.max(axis=0)) for o in obstacles) >= 1e-3)
@@ -336,14 +342,8 @@ def test_random_box_scenes_give_valid_obstacle_free_regions(boxes, seed_fraction
 @example(boxes=[((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))] * 3 + [((2.0, 0.0, 0.0), (0.125, 1.0, 1.0))], seed_fraction=(0.9375, 0.25, 0.5))
 def test_random_box_scenes_with_clearance_keep_the_clearance(boxes, seed_fraction):
     clearance = 0.03
-    obstacles = []
-    for i, (centre, size) in enumerate(boxes):
-        lower = np.array(centre) * (DOMAIN_UPPER / 2.0) - np.array(size) / 2
-        obstacles.append(Obstacle(f"box{i}", "box", Polytope.box(lower, lower + np.array(size))))
-    scene = Scene(
-        name="random_boxes", description="", path=None, domain=Polytope.box(DOMAIN_LOWER, DOMAIN_UPPER),
-        obstacles=tuple(obstacles), surfaces=(), start=Start(xy=np.zeros(2), yaw=0.0), seeds=(),
-    )
+    scene = box_scene(boxes)
+    obstacles = scene.obstacles
     seed = DOMAIN_LOWER + np.array(seed_fraction) * (DOMAIN_UPPER - DOMAIN_LOWER)
     # the seed must clear the inflated boxes (face offsets, so the corner regions count as well)
     assume(all(np.max(o.A @ seed - o.b) >= clearance + 1e-3 for o in obstacles))

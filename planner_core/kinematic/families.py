@@ -108,12 +108,13 @@ def solve_problem(problem: cp.Problem, stage: str) -> str:
 
 
 def explain_infeasibility(
-    stage: str, families: Families, objective_terms: list[cp.Constraint], segment_count: int, limit: int = 5
+    stage: str, families: Families, hard: list[cp.Constraint], segment_count: int, limit: int = 5
 ) -> InfeasibleError:
-    """Solve the elastic problem and turn its non-zero slacks into an InfeasibleError."""
+    """Solve the elastic problem (`hard` constraints kept, every family relaxed) and turn its
+    non-zero slacks into an InfeasibleError."""
     constraints, slacks = families.elastic(segment_count)
     total = cp.sum([cp.sum(slack) for _, slack in slacks])
-    problem = cp.Problem(cp.Minimize(total), constraints + objective_terms)
+    problem = cp.Problem(cp.Minimize(total), constraints + hard)
     solver = solve_problem(problem, f"{stage} (elastic)")
     if solver == "infeasible":
         return InfeasibleError(stage, detail="even with every region, reach, link and approach constraint relaxed "
