@@ -30,11 +30,12 @@ class DynamicWeights:
     velocity: float = 1e1          # joint and base velocities (rad/s, m/s)
     control: float = 1e3           # torques normalised by their limits
     friction: float = 1e4          # barrier on the linearised friction cone (N)
+    contact_velocity: float = 1e5  # contact points at rest while in contact (m/s, rad/s)
     cop: float = 1e4               # barrier on the centre-of-pressure box (N, N·m)
+    torque_limits: float = 1e2     # barrier on |tau| (N·m) with solver = "fddp"
     joint_limits: float = 1e5      # barrier on joint position and velocity limits
     collision: float = 1e6         # barrier on collision distance (m)
     impulse_track: float = 1e5     # landing frame position at an impulse (m)
-    impulse_velocity: float = 1e3  # landing frame velocity after the impulse (m/s)
     terminal_track: float = 1e5    # every frame's final reference (m)
     terminal_posture: float = 1e2  # the standing pose at the end (rad)
     terminal_velocity: float = 1e3  # standing still at the end (rad/s)
@@ -79,11 +80,13 @@ class DynamicOptions:
     joint_limit_margin: float = 0.01
     velocity_limit_fraction: float = 0.9
     torque_limit_fraction: float = 1.0
+    torque_barrier_fraction: float = 0.95
     collision: bool = True
     collision_margin: float = 0.02
-    collision_activation: float = 0.25
+    collision_activation: float = 0.10
     contact_damping: float = 30.0
     armature: float = 0.05
+    contact_inverse_damping: float = 0.0
     initial_guess: str = "static"
     max_iterations: int = 150
     time_limit_s: float = 120.0

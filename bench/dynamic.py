@@ -1,0 +1,128 @@
+"""Dynamic-stage benchmark: the knee-knocker crossing of G1, Valkyrie and ergoCub, one table per robot.
+
+    python bench/dynamic.py [--robots g1 valkyrie ergocub] [--robot-path /work/shared/robots]
+                            [--guess static|ik|best] [--json out.json] [--synthetic]
+
+For each robot: plan_kinematic on environments/sequences/<robot>_knee_knocker.seq.toml, then
+plan_dynamic (wall time measured around it), then planner_core.verify_dynamic with the Bézier targets of
+every contact frame at the end of its segment. Bars (issue "Dynamic stage"): converged; |tau| <= limit;
+friction violation <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/s); penetration <= 1 cm;
+base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
+Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub).
+
+--synthetic replaces the kinematic plan by planner_core.dynamic.synthetic (a backward step), to time
+the stage on a problem that does not depend on the kinematic planner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from planner_core.dynamic import DynamicOptions, plan_dynamic  # noqa: E402
+from planner_core.robot import load_robot  # noqa: E402
+from planner_core.scene import load_scene  # noqa: E402
+from planner_core.sequence import FEET, HANDS  # noqa: E402
+from planner_core.verify_dynamic import verify_dynamic  # noqa: E402
+
+TIME_BAR = {"g1": 10.0, "valkyrie": 10.0, "ergocub": 20.0}
+
+
+def contact_targets(kin) -> dict:
+    """(segment end time, frame) -> Bézier position, for frames moving in a segment and touching after it."""
+    times = kin.sequence.times
+    out = {}
+    for j, segment in enumerate(kin.sequence.segments):
+        for frame in FEET + HANDS:
+            touches = j + 1 < len(kin.planned.contacts) and frame in kin.planned.contacts[j + 1]
+            if segment.role(frame) == "motion" and (touches or (frame in FEET and j == len(segment_list(kin)) - 1)):
+                out[(float(times[j + 1]), frame)] = kin.trajectories[frame].position(times[j + 1])[0]
+    return out
+
+
+def segment_list(kin):
+    return kin.sequence.segments
+
+
+def kinematic_plan(name: str, robot, scene, synthetic: bool, workdir: Path):
+    if synthetic:
+        from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
+
+        path = workdir / f"{name}_step.seq.toml"
+        path.write_text(step_sequence_toml(robot, scene, step=-0.12))
+        return synthetic_plan(path, scene, robot)
+    from planner_core.kinematic import plan_kinematic
+    from planner_core.sequence import load_sequence
+
+    sequence = load_sequence(ROOT / "environments" / "sequences" / f"{name}_knee_knocker.seq.toml", scene, robot)
+    return plan_kinematic(scene, robot, sequence)
+
+
+def run(name: str, robot_path: str | None, guess: str, synthetic: bool, workdir: Path) -> dict:
+    robot = load_robot(name, search_path=robot_path)
+    scene = load_scene("knee_knocker")
+    kin = kinematic_plan(name, robot, scene, synthetic, workdir)
+    options = DynamicOptions(initial_guess=guess)
+    started = time.perf_counter()
+    plan = plan_dynamic(kin, robot, scene, options)
+    wall = time.perf_counter() - started
+    targets = contact_targets(kin)
+    verification = verify_dynamic(plan, robot, scene, targets=targets)
+    r = plan.report
+    check = verification.check
+    bars = [
+        ("converged", r.converged, f"{r.status}, {r.iterations} it, gap {r.gap:.1e}"),
+        ("|tau| <= limit", check("torque_limits").passed, f"max ratio {check('torque_limits').value:.3f}"),
+        ("friction <= 1e-3", check("friction").passed, f"{check('friction').value:.2e}"),
+        ("joint limits", check("joint_limits").passed, f"{check('joint_limits').value:.2e} rad"),
+        ("no slip <= 1 cm/s", check("no_slip").passed, f"{100 * check('no_slip').value:.2f} cm/s"),
+        ("penetration <= 1 cm", check("clearance").passed, f"min distance {100 * check('clearance').value:.2f} cm ({check('clearance').detail.split(', ')[-1]})"),
+        ("ends past sill", check("ends_past_obstacles").passed, ""),
+        ("ends on both feet", check("ends_on_both_feet").passed, ""),
+        ("targets <= 3 cm", check("contact_targets").passed if targets else True,
+         f"max {100 * check('contact_targets').value:.2f} cm" if targets else "no contact targets"),
+        ("RNEA (independent)", check("rnea_torque").passed and check("rnea_base").passed,
+         f"{check('rnea_torque').value:.1e} N·m, base {check('rnea_base').value:.1e}"),
+        ("CoP in sole", check("centre_of_pressure").passed, f"{1000 * check('centre_of_pressure').value:.2f} mm"),
+        (f"wall <= {TIME_BAR[name]:.0f} s", wall <= TIME_BAR[name], f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f})"),
+    ]
+    print(f"\n{name}  ({'synthetic step' if synthetic else 'knee-knocker'}, {r.knots} knots, "
+          f"{r.collision_pairs} collision pairs, guess {r.initial_guess}; tried "
+          + ", ".join(f"{g}: {v['status']} {v['iterations']} it {v['cost']:.4g} in {v['seconds']:.1f} s" for g, v in r.guesses.items()) + ")")
+    print(f"  {'bar':24s} {'':5s} value")
+    for label, passed, value in bars:
+        print(f"  {label:24s} {'ok' if passed else 'FAIL':5s} {value}")
+    print("  tracking (cm, rms/max): " + ", ".join(f"{f} {100 * t.rms:.1f}/{100 * t.max:.1f}" for f, t in r.tracking.items()))
+    return {"robot": name, "wall_s": wall, "report": r.to_json_dict(),
+            "bars": {label: bool(passed) for label, passed, _ in bars},
+            "verification": [list(row) for row in verification.rows()]}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub"])
+    parser.add_argument("--robot-path", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--guess", default="static", choices=["static", "ik", "best"])
+    parser.add_argument("--synthetic", action="store_true")
+    parser.add_argument("--json")
+    args = parser.parse_args(argv)
+    import tempfile
+
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.robots:
+            results.append(run(name, args.robot_path, args.guess, args.synthetic, Path(tmp)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0 if all(all(r["bars"].values()) for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

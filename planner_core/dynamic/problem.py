@@ -1,0 +1,382 @@
+"""The Crocoddyl shooting problem of the dynamic stage (paper IV-C, eq. 16): ONE problem over the
+whole horizon, so the state is continuous where segments meet.
+
+Nodes, in time order. Segment j has N_j running knots of dt_j = duration_j / N_j with the contacts of
+`planned.contacts[j]`: a ContactModel6D at the sole centre of each foot in contact (a frame added to a
+private copy of the model, so friction and centre of pressure are taken about the sole) and a
+ContactModel3D at each hand in contact; both in LOCAL_WORLD_ALIGNED, so contact forces are world-axes
+forces on the robot. Where a contact is made (a frame in contact in segment j+1 but not in j) an
+ActionModelImpulseFwdDynamics with all contacts of segment j+1 joins them (the landing velocity goes
+to zero there). A terminal node holds the last segment's contacts.
+
+Costs per running knot (weights in DynamicWeights): translation of every planned frame to its Bézier
+reference (by role: motion, fixed, knee, free; frames in contact are held by the contact), foot
+orientation of swing feet, torso orientation, posture and velocity regularisation, torques normalised
+by their limits; quadratic barriers on the friction cone (μ per surface, cone axis = the surface
+normal, so a hand on a jamb has a horizontal cone), on the centre-of-pressure box of every foot, on
+joint position and velocity limits, and on coal distances to the obstacles. Torque limits are a
+control box (SolverBoxFDDP). The terminal node asks for the final references, standing posture and
+zero velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+
+from ..errors import SpecError
+from ..sequence import FEET, FRAMES, HANDS
+from .collision import DistanceResidual, obstacle_shapes, robot_shapes, signed_distance
+from .options import DynamicOptions
+
+BIG = 1e10
+SOLE_FRAME = "mcplan_sole_{}"
+
+
+@dataclass(frozen=True)
+class Node:
+    """One shooting node: kind 'running' | 'impulse' | 'terminal', its segment, time t (s), step dt (s),
+    and the planned frames in contact."""
+
+    kind: str
+    segment: int
+    t: float
+    dt: float
+    contacts: tuple[str, ...]
+
+
+@dataclass(eq=False)
+class DynamicProblem:
+    """The built problem and what is needed to read its solution (not frozen: holds Crocoddyl objects)."""
+
+    problem: crocoddyl.ShootingProblem
+    nodes: tuple[Node, ...]
+    model: pin.Model                 # the robot's model plus one sole frame per foot
+    state: crocoddyl.StateMultibody
+    actuation: crocoddyl.ActuationModelFloatingBase
+    contact_frame_ids: dict          # planned frame -> model frame id of its contact point
+    x0: np.ndarray
+    references: dict                 # planned frame -> (len(nodes) × 3) reference positions
+    planned_frame_ids: dict = field(default_factory=dict)
+    collision_pairs: int = 0
+    distance_residuals: list = field(default_factory=list)
+    surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
+
+
+def knots_per_segment(kin_plan, options: DynamicOptions) -> tuple[int, ...]:
+    segments = kin_plan.sequence.segments
+    if options.knots is not None:
+        if len(options.knots) != len(segments):
+            raise SpecError("DynamicOptions", "knots", f"{len(options.knots)} knot counts for {len(segments)} segments")
+        return tuple(int(k) for k in options.knots)
+    return tuple(max(2, int(math.ceil(s.duration / options.dt - 1e-9))) for s in segments)
+
+
+def build_nodes(kin_plan, options: DynamicOptions) -> tuple[Node, ...]:
+    times = kin_plan.sequence.times
+    planned = kin_plan.planned
+    nodes = []
+    counts = knots_per_segment(kin_plan, options)
+    for j, count in enumerate(counts):
+        contacts = tuple(f for f in FRAMES if f in planned.contacts[j])
+        if j > 0:
+            previous = set(planned.contacts[j - 1])
+            if set(contacts) - previous:
+                nodes.append(Node("impulse", j, float(times[j]), 0.0, contacts))
+        dt = (times[j + 1] - times[j]) / count
+        for k in range(count):
+            nodes.append(Node("running", j, float(times[j] + k * dt), float(dt), contacts))
+    last = len(counts) - 1
+    nodes.append(Node("terminal", last, float(times[-1]), 0.0, tuple(f for f in FRAMES if f in planned.contacts[last])))
+    return tuple(nodes)
+
+
+def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
+    """A copy of the robot's model with a frame at each foot's sole centre (axes: world axes at q0)
+    and at least `armature` (kg·m²) of reflected rotor inertia on every actuated joint."""
+    model = pin.Model(robot.model)
+    if armature:
+        values = model.armature.copy()
+        values[6:] = np.maximum(values[6:], armature)
+        model.armature = values
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q0)
+    ids = {}
+    pin.forwardKinematics(model, data, robot.q0)
+    for foot in FEET:
+        fid = robot.frame_ids[foot]
+        joint = sole_joint(model, model.frames[fid].parentJoint)
+        sole = data.oMf[fid].translation + np.asarray(robot.sole_offset[foot])
+        oMi = data.oMi[joint]
+        local = pin.SE3(oMi.rotation.T, oMi.rotation.T @ (sole - oMi.translation))   # world axes at q0
+        ids[foot] = model.addFrame(pin.Frame(SOLE_FRAME.format(foot), joint, model.getFrameId(model.names[joint]),
+                                             local, pin.FrameType.OP_FRAME))
+    for hand in HANDS:
+        ids[hand] = robot.frame_ids[hand]
+    return model, ids
+
+
+def sole_joint(model: pin.Model, joint: int) -> int:
+    """The last joint of the chain below `joint`: the body that carries the sole (the foot frame may
+    sit on an ankle link above it, e.g. G1's ankle pitch link above the roll joint)."""
+    while len(model.children[joint]) == 1:
+        joint = model.children[joint][0]
+    return joint
+
+
+def surface_rotation(normal: np.ndarray, yaw: float = 0.0) -> np.ndarray:
+    """Rotation whose z axis is `normal` and whose x axis is the walking direction (yaw) projected."""
+    z = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    x = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    x = x - z * (x @ z)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 0.0, 1.0]) - z * z[2]
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+class _Builder:
+    def __init__(self, kin_plan, robot, scene, options: DynamicOptions):
+        self.kin, self.robot, self.scene, self.options = kin_plan, robot, scene, options
+        self.w = options.weights
+        self.model, self.contact_ids = model_with_soles(robot, options.armature)
+        self.state = crocoddyl.StateMultibody(self.model)
+        self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
+        self.nu = self.actuation.nu
+        start = kin_plan.sequence.start_in(scene) if hasattr(kin_plan.sequence, "start_in") else scene.start
+        self.x0 = np.concatenate([robot.standing_configuration(start), np.zeros(self.model.nv)])
+        self.yaw = float(start.yaw)
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.x0[: self.model.nq])
+        self.rotation0 = {f: data.oMf[robot.frame_ids[f]].rotation.copy() for f in ("T", "LF", "RF")}
+        self.sole_rotation0 = {f: data.oMf[self.contact_ids[f]].rotation.copy() for f in FEET}
+        self.sole_offset = {f: data.oMf[self.contact_ids[f]].translation - data.oMf[robot.frame_ids[f]].translation
+                            for f in FEET}
+        self.q_posture = self.x0.copy()
+        self.u_limit = options.torque_limit_fraction * np.asarray(robot.torque_limit, dtype=float)
+        self.shapes = robot_shapes(robot) if options.collision and scene.obstacles else ()
+        self.obstacles = obstacle_shapes(scene) if self.shapes else ()
+        self.collision_pairs = 0
+        self.distance_residuals = []
+        self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
+
+    # ---------------------------------------------------------------- costs
+    def _add(self, costs, name, residual, weight, activation=None):
+        cost = (crocoddyl.CostModelResidual(self.state, activation, residual) if activation is not None
+                else crocoddyl.CostModelResidual(self.state, residual))
+        costs.addCost(name, cost, weight)
+
+    def _regularisation(self, costs, posture_weight, velocity_weight, nu=None):
+        nu = self.nu if nu is None else nu
+        nv = self.model.nv
+        weights = np.concatenate([np.zeros(6), np.ones(nv - 6), np.full(nv, math.sqrt(velocity_weight / posture_weight))])
+        self._add(costs, "posture", crocoddyl.ResidualModelState(self.state, self.q_posture, nu), posture_weight,
+                  crocoddyl.ActivationModelWeightedQuad(weights**2))
+
+    def _limits(self, costs):
+        nv = self.model.nv
+        margin = self.options.joint_limit_margin
+        vmax = self.options.velocity_limit_fraction * np.asarray(self.robot.velocity_limit)
+        lb = np.concatenate([np.full(6, -BIG), self.robot.position_lower + margin, np.full(6, -BIG), -vmax])
+        ub = np.concatenate([np.full(6, BIG), self.robot.position_upper - margin, np.full(6, BIG), vmax])
+        xref = np.concatenate([pin.neutral(self.model), np.zeros(nv)])
+        self._add(costs, "limits", crocoddyl.ResidualModelState(self.state, xref, self.nu), self.w.joint_limits,
+                  crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
+
+    def _contact_costs(self, costs, node: Node):
+        planned = self.kin.planned
+        for frame in node.contacts:
+            surface = planned.contacts[node.segment][frame]
+            R = surface_rotation(surface.normal, self.yaw)
+            cone = crocoddyl.FrictionCone(R, self.options.mu(surface.name), self.options.friction_facets, True,
+                                          self.options.min_normal_force)
+            self._add(costs, f"friction_{frame}",
+                      crocoddyl.ResidualModelContactFrictionCone(self.state, self.contact_ids[frame], cone, self.nu),
+                      self.w.friction * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)))
+            # Euler-discretised contacts drift by O(dt · J̇ v): penalise the contact point's velocity
+            velocity = crocoddyl.ResidualModelFrameVelocity(self.state, self.contact_ids[frame], pin.Motion.Zero(),
+                                                            pin.LOCAL_WORLD_ALIGNED, self.nu)
+            weights = np.ones(6) if frame in FEET else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+            self._add(costs, f"contact_velocity_{frame}", velocity, self.w.contact_velocity,
+                      crocoddyl.ActivationModelWeightedQuad(weights))
+            if frame in FEET:
+                half = np.asarray(self.robot.sole_half_extents[frame]) * (1.0 - self.options.cop_margin)
+                support = crocoddyl.CoPSupport(R, 2.0 * half)
+                self._add(costs, f"cop_{frame}",
+                          crocoddyl.ResidualModelContactCoPPosition(self.state, self.contact_ids[frame], support, self.nu),
+                          self.w.cop * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(support.lb, support.ub)))
+
+    def _tracking(self, costs, node: Node, refs: dict, scale: float = 1.0, terminal: bool = False):
+        segment = self.kin.sequence.segments[node.segment]
+        for frame in FRAMES:
+            if frame in node.contacts:
+                continue
+            role = segment.role(frame)
+            if terminal:
+                weight = self.w.terminal_track if role != "free" else self.w.track_free
+            elif role == "free":
+                weight = self.w.track_free
+            elif frame in ("LK", "RK"):
+                weight = self.w.track_knee
+            elif role == "motion":
+                weight = self.w.track_motion
+            else:
+                weight = self.w.track_fixed
+            residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.robot.frame_ids[frame], refs[frame], self.nu)
+            self._add(costs, f"track_{frame}", residual, scale * weight)
+        for foot in FEET:
+            if foot not in node.contacts:
+                residual = crocoddyl.ResidualModelFrameRotation(self.state, self.robot.frame_ids[foot], self.rotation0[foot], self.nu)
+                self._add(costs, f"rotation_{foot}", residual, scale * self.w.foot_rotation)
+        residual = crocoddyl.ResidualModelFrameRotation(self.state, self.robot.frame_ids["T"], self.rotation0["T"], self.nu)
+        self._add(costs, "rotation_T", residual, scale * self.w.torso_rotation)
+
+    def _control(self, costs):
+        activation = crocoddyl.ActivationModelWeightedQuad(1.0 / self.u_limit**2)
+        self._add(costs, "control", crocoddyl.ResidualModelControl(self.state, self.nu), self.w.control, activation)
+        if self.options.solver == "fddp":   # torque limits as a barrier when the solver has no control box
+            bound = self.options.torque_barrier_fraction * self.u_limit
+            self._add(costs, "torque_limits", crocoddyl.ResidualModelControl(self.state, self.nu), self.w.torque_limits,
+                      crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(-bound, bound)))
+
+    def _collision(self, costs, pairs):
+        if not pairs:
+            return
+        residual = DistanceResidual(self.state, self.nu, pairs)
+        self.distance_residuals.append(residual)
+        lb = np.full(len(pairs), self.options.collision_margin)
+        ub = np.full(len(pairs), BIG)
+        self._add(costs, "collision", residual, self.w.collision,
+                  crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
+        self.collision_pairs += len(pairs)
+
+    # ---------------------------------------------------------------- contacts
+    def _contacts(self, node: Node):
+        contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
+        gains = np.array([0.0, self.options.contact_damping])
+        refs = self.references
+        for frame in node.contacts:
+            fid = self.contact_ids[frame]
+            if frame in FEET:
+                placement = pin.SE3(self.sole_rotation0[frame], refs[frame][self._index] + self.sole_offset[frame])
+                model = crocoddyl.ContactModel6D(self.state, fid, placement, pin.LOCAL_WORLD_ALIGNED, self.nu, gains)
+            else:
+                model = crocoddyl.ContactModel3D(self.state, fid, refs[frame][self._index], pin.LOCAL_WORLD_ALIGNED, self.nu, gains)
+            contacts.addContact(f"contact_{frame}", model)
+        return contacts
+
+    def _impulses(self, node: Node):
+        impulses = crocoddyl.ImpulseModelMultiple(self.state)
+        for frame in node.contacts:
+            fid = self.contact_ids[frame]
+            model = (crocoddyl.ImpulseModel6D(self.state, fid, pin.LOCAL_WORLD_ALIGNED) if frame in FEET
+                     else crocoddyl.ImpulseModel3D(self.state, fid, pin.LOCAL_WORLD_ALIGNED))
+            impulses.addImpulse(f"impulse_{frame}", model)
+        return impulses
+
+    # ---------------------------------------------------------------- nodes
+    def build(self, collision_configurations=None) -> DynamicProblem:
+        nodes = build_nodes(self.kin, self.options)
+        times = np.array([n.t for n in nodes])
+        self.references = {f: self.kin.trajectories[f].position(times) for f in FRAMES}
+        pairs_per_node = self._collision_pairs(nodes, collision_configurations)
+        running, terminal = [], None
+        for index, node in enumerate(nodes):
+            self._index = index
+            refs = {f: self.references[f][index] for f in FRAMES}
+            if node.kind == "impulse":
+                costs = crocoddyl.CostModelSum(self.state, 0)
+                new = set(node.contacts) - set(self.kin.planned.contacts[node.segment - 1])
+                for frame in sorted(new):
+                    fid = self.contact_ids[frame]
+                    target = refs[frame] + (self.sole_offset[frame] if frame in FEET else 0.0)
+                    self._add(costs, f"land_{frame}", crocoddyl.ResidualModelFrameTranslation(self.state, fid, target, 0),
+                              self.w.impulse_track)
+                self._regularisation(costs, self.w.posture, self.w.velocity, nu=0)
+                model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), costs, 0.0, 1e-12, True)
+                running.append(model)
+                continue
+            terminal_node = node.kind == "terminal"
+            costs = crocoddyl.CostModelSum(self.state, self.nu)
+            self._tracking(costs, node, refs, terminal=terminal_node)
+            self._limits(costs)
+            self._contact_costs(costs, node)
+            if terminal_node:
+                self._regularisation(costs, self.w.terminal_posture, self.w.terminal_velocity)
+            else:
+                self._regularisation(costs, self.w.posture, self.w.velocity)
+                self._control(costs)
+                self._collision(costs, pairs_per_node[index])
+            dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
+                self.state, self.actuation, self._contacts(node), costs, self.options.contact_inverse_damping, True)
+            if self.options.solver == "boxfddp":
+                dmodel.u_lb, dmodel.u_ub = -self.u_limit, self.u_limit
+            model = crocoddyl.IntegratedActionModelEuler(dmodel, node.dt)
+            if self.options.solver == "boxfddp" and not terminal_node:
+                model.u_lb, model.u_ub = -self.u_limit, self.u_limit
+            if terminal_node:
+                terminal = model
+            else:
+                running.append(model)
+        problem = crocoddyl.ShootingProblem(self.x0, running, terminal)
+        if self.options.threads > 1:  # this Crocoddyl build has no multithreading: setting 1 only warns
+            problem.nthreads = int(self.options.threads)
+        surfaces = {(j, f): s for j, contacts in enumerate(self.kin.planned.contacts) for f, s in contacts.items()}
+        return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
+                              contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
+                              planned_frame_ids=dict(self.robot.frame_ids), collision_pairs=self.collision_pairs,
+                              distance_residuals=self.distance_residuals,
+                              surfaces=surfaces)
+
+    def _collision_pairs(self, nodes, configurations) -> list[list]:
+        """Per node, the (shape, obstacle) pairs within `collision_activation` m at the given
+        configurations (the IK of the references), skipping a foot on a surface of that obstacle."""
+        out = [[] for _ in nodes]
+        if not self.shapes or configurations is None:
+            return out
+        import coal
+
+        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        data = self.model.createData()
+        foot_joints = {f: self._chain_below(self.robot.frame_ids[f]) for f in FEET}
+        for index, node in enumerate(nodes):
+            if node.kind != "running":
+                continue
+            pin.forwardKinematics(self.model, data, configurations[index])
+            for shape in self.shapes:
+                for (name, obstacle), obs in zip(self.obstacles, self.scene.obstacles):
+                    skip = False
+                    for foot in node.contacts:
+                        if foot in FEET and shape.joint in foot_joints[foot]:
+                            surface = self.kin.planned.contacts[node.segment][foot]
+                            if np.max(obs.vertices @ surface.normal) >= float(surface.point @ surface.normal) - 1e-3:
+                                skip = True
+                    if skip:
+                        continue
+                    d, _, _ = signed_distance(shape.shape, data.oMi[shape.joint] * shape.placement, obstacle, request, result)
+                    if d < self.options.collision_activation:
+                        out[index].append((shape, obstacle))
+        return out
+
+    def _chain_below(self, frame_id: int) -> set[int]:
+        """Joints from the foot frame's parent joint back to (excluding) the knee: the foot's own links."""
+        joint = self.model.frames[frame_id].parentJoint
+        joints = {joint}
+        for j in range(1, self.model.njoints):
+            k = j
+            while k > 0:
+                if k == joint:
+                    joints.add(j)
+                    break
+                k = self.model.parents[k]
+        return joints
+
+
+def build_problem(kin_plan, robot, scene, options: DynamicOptions, collision_configurations=None) -> DynamicProblem:
+    """The shooting problem (see the module docstring); `collision_configurations` (one q per node)
+    choose which collision pairs get a barrier at which knot."""
+    return _Builder(kin_plan, robot, scene, options).build(collision_configurations)

@@ -1,0 +1,123 @@
+"""Running the solver: progress per iteration, cooperative cancellation, a time limit.
+
+Crocoddyl calls `_Monitor` (a CallbackAbstract) once per iteration. It reports (iteration, cost,
+feasibility gap) to `progress`, and when `cancel()` (or `cancel.is_set()`) turns true, or the time
+limit has passed, it raises `_Stop` out of the solver. The solver's last accepted iterate (xs, us) is
+kept, and the stage returns it with status "cancelled" or "time_limit": a cancelled solve is a normal
+result (the workbench can show how far it got), not an error. Anything else thrown by Crocoddyl, and
+a non-finite iterate, becomes a SolverError.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import crocoddyl
+import numpy as np
+
+from ..errors import SolverError
+
+#: progress(iteration, cost, gap): called after every iteration.
+Progress = Callable[[int, float, float], None]
+
+
+def set_openmp_threads(count: int) -> bool:
+    """Set the OpenMP thread count of the calling thread (Eigen's products inside Crocoddyl and
+    Pinocchio use OpenMP here). With the default (one per core) and a busy 2-core machine, one
+    backward pass of a 113-knot G1 problem took 0.2-13 s instead of 0.03 s (measured). Returns False
+    when libgomp cannot be found (then OMP_NUM_THREADS must be set before the process starts)."""
+    global _gomp
+    try:
+        if _gomp is None:
+            _gomp = ctypes.CDLL("libgomp.so.1")
+        _gomp.omp_set_num_threads(int(count))
+        return True
+    except OSError:
+        return False
+
+
+_gomp = None
+
+
+class _Stop(Exception):
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def is_cancelled(cancel) -> bool:
+    if cancel is None:
+        return False
+    if hasattr(cancel, "is_set"):
+        return bool(cancel.is_set())
+    return bool(cancel())
+
+
+class _Monitor(crocoddyl.CallbackAbstract):
+    def __init__(self, progress: Progress | None, cancel, deadline: float, offset: int = 0):
+        crocoddyl.CallbackAbstract.__init__(self)
+        self.progress, self.cancel, self.deadline, self.offset = progress, cancel, deadline, offset
+        self.history: list[tuple[int, float, float]] = []
+        self.snapshot = None
+
+    def __call__(self, solver):
+        entry = (self.offset + int(solver.iter) + 1, float(solver.cost), float(solver.ffeas))
+        self.history.append(entry)
+        self.snapshot = ([x.copy() for x in solver.xs], [u.copy() for u in solver.us])
+        if self.progress is not None:
+            self.progress(*entry)
+        if is_cancelled(self.cancel):
+            raise _Stop("cancelled")
+        if time.perf_counter() > self.deadline:
+            raise _Stop("time_limit")
+
+
+@dataclass(frozen=True, eq=False)
+class SolveOutcome:
+    status: str          # converged | max_iterations | time_limit | cancelled
+    xs: list
+    us: list
+    iterations: int
+    cost: float
+    gap: float
+    history: tuple
+    seconds: float
+
+
+def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
+               deadline: float | None = None, offset: int = 0) -> SolveOutcome:
+    """Solve `dp.problem` from (xs0, us0) within options.max_iterations and the deadline."""
+    start = time.perf_counter()
+    deadline = start + options.time_limit_s if deadline is None else deadline
+    solver = crocoddyl.SolverBoxFDDP(dp.problem) if options.solver == "boxfddp" else crocoddyl.SolverFDDP(dp.problem)
+    if options.solver == "boxfddp":
+        # the box QP of every node is infeasible when the guess itself lies outside the torque box
+        us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
+    solver.th_stop = options.stop_threshold
+    monitor = _Monitor(progress, cancel, deadline, offset)
+    solver.setCallbacks([monitor])
+    status = None
+    if is_cancelled(cancel):
+        return SolveOutcome("cancelled", list(xs0), list(us0), 0, float("nan"), float("nan"), (), 0.0)
+    try:
+        converged = solver.solve(list(xs0), list(us0), int(options.max_iterations), False, 1e-9)
+        status = "converged" if converged else "max_iterations"
+        xs, us = [x.copy() for x in solver.xs], [u.copy() for u in solver.us]
+        cost, gap = float(solver.cost), float(solver.ffeas)
+    except _Stop as stop:
+        status = stop.reason
+        xs, us = monitor.snapshot if monitor.snapshot is not None else (list(xs0), list(us0))
+        cost = monitor.history[-1][1] if monitor.history else float("nan")
+        gap = monitor.history[-1][2] if monitor.history else float("nan")
+    except (RuntimeError, ValueError, ArithmeticError) as error:
+        raise SolverError("dynamic", type(solver).__name__, f"crashed: {error}") from None
+    errors = [e for r in getattr(dp, "distance_residuals", ()) for e in r.errors]
+    if errors:
+        raise SolverError("dynamic", "DistanceResidual", f"collision residual failed: {errors[0]}")
+    if not all(np.all(np.isfinite(x)) for x in xs) or not all(np.all(np.isfinite(u)) for u in us):
+        raise SolverError("dynamic", type(solver).__name__, f"non-finite iterate ({status})")
+    iterations = len(monitor.history)
+    return SolveOutcome(status, xs, us, iterations, cost, gap, tuple(monitor.history), time.perf_counter() - start)

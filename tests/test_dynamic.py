@@ -1,0 +1,215 @@
+"""Dynamic stage: a short G1 stepping problem solved end to end, its report, the independent
+verification (and that the verification can fail), JSON round trip, progress, cancellation and the
+time limit. Long crossings are in bench/dynamic.py. Budget: <= 60 s on the 2-core machine."""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from planner_core.dynamic import DynamicOptions, DynamicPlan, plan_dynamic
+from planner_core.dynamic.problem import build_nodes, surface_rotation
+from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
+from planner_core.errors import SpecError
+from planner_core.robot import load_robot
+from planner_core.scene import load_scene
+from planner_core.verify_dynamic import verify_dynamic
+
+#: A 0.1 m backward step (the knee-knocker's sill is ahead), 3.2 s, 0.05 s knots: 64 knots + 2 impulses.
+DURATIONS = (0.6, 0.7, 0.6, 0.7, 0.6)
+OPTIONS = DynamicOptions(dt=0.05, max_iterations=120, time_limit_s=40.0)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    robot = load_robot("g1")
+    scene = load_scene("knee_knocker")
+    path = tmp_path_factory.mktemp("dyn") / "step.seq.toml"
+    path.write_text(step_sequence_toml(robot, scene, step=-0.10, durations=DURATIONS))
+    return robot, scene, synthetic_plan(path, scene, robot)
+
+
+@pytest.fixture(scope="module")
+def solved(setup):
+    robot, scene, kin = setup
+    history = []
+    plan = plan_dynamic(kin, robot, scene, OPTIONS, progress=lambda i, c, g: history.append((i, c, g)))
+    return plan, history
+
+
+def test_nodes_follow_the_sequence(setup):
+    _, _, kin = setup
+    nodes = build_nodes(kin, OPTIONS)
+    kinds = [n.kind for n in nodes]
+    assert kinds.count("terminal") == 1 and kinds[-1] == "terminal"
+    # a foot lands at the start of segments 2 and 4: one impulse each, holding both feet
+    impulses = [n for n in nodes if n.kind == "impulse"]
+    assert [n.segment for n in impulses] == [2, 4]
+    assert all(set(n.contacts) == {"LF", "RF"} for n in impulses)
+    running = [n for n in nodes if n.kind == "running"]
+    assert sum(n.dt for n in running) == pytest.approx(sum(DURATIONS), abs=1e-9)
+    assert all(set(n.contacts) == {"RF"} for n in running if n.segment == 1)
+
+
+def test_hand_cone_axis_follows_the_surface_normal():
+    R = surface_rotation(np.array([0.0, -1.0, 0.0]))          # left jamb's inner face
+    assert np.allclose(R[:, 2], [0.0, -1.0, 0.0])
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+    assert abs(R[:, 0] @ np.array([1.0, 0.0, 0.0])) == pytest.approx(1.0)   # tangent x = walking direction
+
+
+def test_solve_meets_the_bars(setup, solved):
+    robot, _, kin = setup
+    plan, _ = solved
+    report = plan.report
+    assert report.status == "converged" and report.converged
+    assert report.gap < 1e-6
+    assert report.max_torque_ratio <= 1.0 + 1e-9
+    assert report.max_friction_violation <= 1e-3
+    assert report.max_cop_violation_m <= 1e-3
+    assert report.max_joint_limit_violation_rad <= 1e-3
+    assert report.max_contact_speed <= 0.01
+    assert report.max_target_error <= 0.03
+    assert report.min_clearance_m >= -0.01
+    assert report.ends_on_both_feet
+    # every knot time is distinct and increasing; forces are zero off contact
+    assert np.all(np.diff(plan.t) > 0)
+    lifted = (plan.t > 0.6 + 1e-9) & (plan.t < 1.3 - 1e-9)
+    assert np.all(plan.forces["LF"][lifted] == 0.0) and np.all(plan.forces["RF"][lifted][:, 2] > 0.0)
+    # the weight is carried: mean vertical contact force ≈ m g
+    total_fz = sum(plan.forces[f][:, 2] for f in ("LF", "RF"))
+    assert np.mean(total_fz) == pytest.approx(robot.mass * 9.81, rel=0.05)
+
+
+def test_progress_reports_every_iteration(solved):
+    plan, history = solved
+    assert [h[0] for h in history] == list(range(1, len(history) + 1))
+    assert len(history) == plan.report.iterations
+    assert all(np.isfinite(c) and g >= 0.0 for _, c, g in history)
+
+
+def test_independent_verification_passes(setup, solved):
+    robot, scene, _ = setup
+    plan, _ = solved
+    report = verify_dynamic(plan, robot, scene)
+    failed = [(c.name, c.value, c.tolerance) for c in report.failed]
+    assert report.passed, failed
+    assert report.check("rnea_torque").value < 1e-6       # same dynamics to rounding
+    assert report.check("rnea_base").value < 1e-6
+
+
+def test_verification_detects_tampering(setup, solved):
+    robot, scene, _ = setup
+    plan, _ = solved
+    data = plan.to_json_dict()
+    tau = np.array(data["tau"])
+    tau[10, 3] += 1.0                                       # 1 N·m on one knee at one knot
+    data["tau"] = tau.tolist()
+    assert not verify_dynamic(data, robot, scene).check("rnea_torque").passed
+    data = plan.to_json_dict()
+    forces = np.array(data["forces"]["RF"])
+    k = 5                                                   # t = 0.25 s, both feet down
+    forces[k, 0] += 0.9 * forces[k, 2]                      # tangential force beyond mu = 0.6
+    data["forces"]["RF"] = forces.tolist()
+    report = verify_dynamic(data, robot, scene)
+    assert not report.check("friction").passed and not report.check("rnea_base").passed
+    data = plan.to_json_dict()
+    q = np.array(data["q"])
+    q[:, 0] += 0.30                                         # shift the whole motion into the sill
+    data["q"] = q.tolist()
+    assert not verify_dynamic(data, robot, scene).check("clearance").passed
+
+
+def test_json_round_trip(solved):
+    plan, _ = solved
+    text = json.dumps(plan.to_json_dict())
+    back = DynamicPlan.from_json_dict(json.loads(text))
+    assert np.array_equal(back.q, plan.q) and np.array_equal(back.tau, plan.tau)
+    assert back.contacts == plan.contacts
+    assert all(np.array_equal(back.forces[f], plan.forces[f]) for f in plan.forces)
+    assert back.report == plan.report
+    assert back.to_json_dict() == json.loads(text)
+    assert set(plan.to_json_dict()["forces"]) == {"LF", "RF", "LH", "RH"}
+    assert np.asarray(plan.to_json_dict()["forces"]["LH"]).shape[1] == 3
+
+
+def test_cancel_returns_the_last_iterate(setup):
+    robot, scene, kin = setup
+    event = threading.Event()
+    seen = []
+
+    def progress(i, c, g):
+        seen.append(i)
+        if i >= 2:
+            event.set()
+
+    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, max_iterations=50), progress=progress, cancel=event)
+    assert plan.status == "cancelled" and not plan.report.converged
+    assert seen == [1, 2] and plan.report.iterations == 2
+    assert np.all(np.isfinite(plan.q))
+    before = plan_dynamic(kin, robot, scene, OPTIONS, cancel=lambda: True)
+    assert before.status == "cancelled" and before.report.iterations == 0
+
+
+def test_time_limit(setup):
+    robot, scene, kin = setup
+    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, time_limit_s=1e-3))
+    assert plan.status == "time_limit" and plan.report.iterations == 1
+
+
+def test_bad_options_name_the_field():
+    with pytest.raises(SpecError, match="initial_guess"):
+        DynamicOptions(initial_guess="zero")
+    with pytest.raises(SpecError, match="knots"):
+        DynamicOptions(knots=(10, 1))
+    options = DynamicOptions(knots=(5, 6), friction={"ground": 0.8})
+    assert DynamicOptions.from_dict(json.loads(json.dumps(options.to_dict()))) == options
+    assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction
+
+
+def test_distance_residual_matches_finite_differences():
+    """The coal-distance residual's hand-written Jacobian against central differences of its value."""
+    import crocoddyl
+    import pinocchio as pin
+
+    from planner_core.dynamic.collision import DistanceResidual, obstacle_shapes, robot_shapes
+    from planner_core.dynamic.problem import model_with_soles
+
+    robot = load_robot("g1")
+    scene = load_scene("knee_knocker")
+    model, _ = model_with_soles(robot)
+    state = crocoddyl.StateMultibody(model)
+    shapes = [s for s in robot_shapes(robot) if s.name.startswith(("left_knee_link", "left_ankle_roll_link_0", "torso_link"))]
+    sill = [o for name, o in obstacle_shapes(scene) if name == "sill"][0]
+    residual = DistanceResidual(state, model.nv - 6, [(s, sill) for s in shapes])
+    rng = np.random.default_rng(3)
+    q = robot.q0.copy()
+    q[7:] += rng.uniform(-0.2, 0.2, size=model.nv - 6)
+    q[0] += 0.02
+    x = np.concatenate([q, np.zeros(model.nv)])
+
+    def evaluate(xx, diff=False):
+        pdata = model.createData()
+        pin.forwardKinematics(model, pdata, xx[: model.nq])
+        pin.computeJointJacobians(model, pdata, xx[: model.nq])
+        data = residual.createData(crocoddyl.DataCollectorMultibody(pdata))
+        residual.calc(data, xx, np.zeros(model.nv - 6))
+        if diff:
+            residual.calcDiff(data, xx, np.zeros(model.nv - 6))
+            return np.array(data.r), np.atleast_2d(np.array(data.Rx))
+        return np.array(data.r)
+
+    r, Rx = evaluate(x, diff=True)
+    assert residual.errors == []
+    assert np.all(r > 0.0) and np.all(r < 0.6)
+    eps = 1e-6
+    numeric = np.zeros_like(Rx)
+    for i in range(state.ndx):
+        dx = np.zeros(state.ndx)
+        dx[i] = eps
+        numeric[:, i] = (evaluate(state.integrate(x, dx)) - evaluate(state.integrate(x, -dx))) / (2 * eps)
+    assert np.allclose(Rx, numeric, atol=1e-5), np.abs(Rx - numeric).max()
