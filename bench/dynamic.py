@@ -29,26 +29,9 @@ if str(ROOT) not in sys.path:
 from planner_core.dynamic import DynamicOptions, plan_dynamic  # noqa: E402
 from planner_core.robot import load_robot  # noqa: E402
 from planner_core.scene import load_scene  # noqa: E402
-from planner_core.sequence import FEET, HANDS  # noqa: E402
-from planner_core.verify_dynamic import verify_dynamic  # noqa: E402
+from planner_core.verify_dynamic import contact_targets, verify_dynamic  # noqa: E402
 
 TIME_BAR = {"g1": 10.0, "valkyrie": 10.0, "ergocub": 20.0}
-
-
-def contact_targets(kin) -> dict:
-    """(segment end time, frame) -> Bézier position, for frames moving in a segment and touching after it."""
-    times = kin.sequence.times
-    out = {}
-    for j, segment in enumerate(kin.sequence.segments):
-        for frame in FEET + HANDS:
-            touches = j + 1 < len(kin.planned.contacts) and frame in kin.planned.contacts[j + 1]
-            if segment.role(frame) == "motion" and (touches or (frame in FEET and j == len(segment_list(kin)) - 1)):
-                out[(float(times[j + 1]), frame)] = kin.trajectories[frame].position(times[j + 1])[0]
-    return out
-
-
-def segment_list(kin):
-    return kin.sequence.segments
 
 
 def kinematic_plan(name: str, robot, scene, synthetic: bool, workdir: Path):

@@ -8,10 +8,9 @@ as a failed check instead of being repeated.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from .checks import Check, Report
 from .geometry import Polytope
 
 SAMPLE_RATE_HZ = 1000.0
@@ -21,37 +20,6 @@ LINK_TOL = 1e-3
 TARGET_TOL = 1e-3
 STILL_TOL = 1e-3
 KNEE_OF = {"LF": "LK", "RF": "RK"}
-
-
-@dataclass(frozen=True)
-class Check:
-    name: str
-    frame: str
-    value: float        # worst value found (m unless the name says otherwise)
-    tolerance: float
-    detail: str = ""
-
-    @property
-    def passed(self) -> bool:
-        return bool(self.value <= self.tolerance)
-
-
-@dataclass(frozen=True)
-class VerifyReport:
-    checks: tuple[Check, ...]
-
-    @property
-    def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
-
-    def failures(self) -> tuple[Check, ...]:
-        return tuple(c for c in self.checks if not c.passed)
-
-    def table(self) -> str:
-        lines = [f"{'check':<28}{'frame':<7}{'worst':>12}{'tolerance':>12}  result"]
-        for c in self.checks:
-            lines.append(f"{c.name:<28}{c.frame:<7}{c.value:>12.3g}{c.tolerance:>12.3g}  {'ok' if c.passed else 'FAIL ' + c.detail}")
-        return "\n".join(lines)
 
 
 def de_casteljau(control_points: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -82,7 +50,7 @@ def penetration(points: np.ndarray, polytope: Polytope, margin: float) -> np.nda
     return np.maximum(depth, 0.0)
 
 
-def verify_kinematic(plan, scene, robot, reach: dict[str, Polytope]) -> VerifyReport:
+def verify_kinematic(plan, scene, robot, reach: dict[str, Polytope]) -> Report:
     """Sample every curve at 1 kHz and check regions, obstacles, reach, links, targets, stillness."""
     times = np.arange(0.0, plan.duration, 1.0 / SAMPLE_RATE_HZ)
     times = np.append(times, plan.duration)
@@ -95,22 +63,22 @@ def verify_kinematic(plan, scene, robot, reach: dict[str, Polytope]) -> VerifyRe
             region = plan.regions[pieces[k].region]
             excess = np.max(points[index == k] @ region.A.T - region.b, axis=1)
             outside = max(outside, float(np.max(excess, initial=0.0)))
-        checks.append(Check("inside its region", frame, outside, CONTAINMENT_TOL))
+        checks.append(Check.at_most("inside its region", outside, CONTAINMENT_TOL, frame=frame))
         clearance = float(robot.clearance[frame])
         deepest, culprit = 0.0, ""
         for obstacle in scene.obstacles:
             depth = float(np.max(penetration(points, obstacle.polytope, clearance), initial=0.0))
             if depth > deepest:
                 deepest, culprit = depth, obstacle.name
-        checks.append(Check("clear of inflated obstacles", frame, deepest, CONTAINMENT_TOL, culprit))
+        checks.append(Check.at_most("clear of inflated obstacles", deepest, CONTAINMENT_TOL, culprit, frame))
         if frame != "T":
             relative = points - samples["T"][0]
             polytope = reach[frame]
             excess = float(np.max(relative @ polytope.A.T - polytope.b, initial=0.0))
-            checks.append(Check("inside its reach polytope", frame, max(excess, 0.0), CONTAINMENT_TOL))
+            checks.append(Check.at_most("inside its reach polytope", max(excess, 0.0), CONTAINMENT_TOL, frame=frame))
     for foot, knee in KNEE_OF.items():
         stretch = np.linalg.norm(samples[foot][0] - samples[knee][0], axis=1) - robot.knee_foot_length[foot]
-        checks.append(Check("knee-foot within link", foot, float(max(np.max(stretch), 0.0)), LINK_TOL))
+        checks.append(Check.at_most("knee-foot within link", float(max(np.max(stretch), 0.0)), LINK_TOL, frame=foot))
     boundaries = plan.sequence.times
     for frame in plan.trajectories:
         worst_target, worst_still = 0.0, 0.0
@@ -124,7 +92,7 @@ def verify_kinematic(plan, scene, robot, reach: dict[str, Polytope]) -> VerifyRe
                 moved = np.linalg.norm(points[in_segment] - points[in_segment][0], axis=1)
                 worst_still = max(worst_still, float(np.max(moved, initial=0.0)))
         start_error = float(np.linalg.norm(points[0] - plan.planned.start[frame]))
-        checks.append(Check("starts at the standing pose", frame, start_error, TARGET_TOL))
-        checks.append(Check("targets reached", frame, worst_target, TARGET_TOL))
-        checks.append(Check("still while fixed", frame, worst_still, STILL_TOL))
-    return VerifyReport(tuple(checks))
+        checks.append(Check.at_most("starts at the standing pose", start_error, TARGET_TOL, frame=frame))
+        checks.append(Check.at_most("targets reached", worst_target, TARGET_TOL, frame=frame))
+        checks.append(Check.at_most("still while fixed", worst_still, STILL_TOL, frame=frame))
+    return Report(tuple(checks))

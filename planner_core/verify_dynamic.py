@@ -17,12 +17,13 @@ change is reported as an impulse instead.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Mapping
 
 import coal
 import numpy as np
 import pinocchio as pin
+
+from .checks import Check, Report
 
 GRAVITY = 9.81
 FEET = ("LF", "RF")
@@ -41,35 +42,18 @@ TOL_FREE_FORCE = 1e-9        # N: wrench rows of a frame not in contact
 TOL_TARGET = 0.03            # m
 
 
-@dataclass(frozen=True)
-class Check:
-    name: str
-    passed: bool
-    value: float
-    tolerance: float
-    detail: str = ""
-
-
-@dataclass(frozen=True)
-class DynamicVerification:
-    checks: tuple[Check, ...]
-
-    @property
-    def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
-
-    def check(self, name: str) -> Check:
-        for c in self.checks:
-            if c.name == name:
-                return c
-        raise KeyError(name)
-
-    @property
-    def failed(self) -> tuple[Check, ...]:
-        return tuple(c for c in self.checks if not c.passed)
-
-    def rows(self) -> list[tuple[str, str, str, str]]:
-        return [(c.name, "ok" if c.passed else "FAIL", f"{c.value:.3g}", f"{c.tolerance:.3g}") for c in self.checks]
+def contact_targets(kin_plan) -> dict:
+    """(segment end time, frame) -> Bézier position of every foot or hand that moves in a segment
+    and touches after it (and of feet at the plan's end): where verify_dynamic expects them."""
+    times = kin_plan.sequence.times
+    segments = kin_plan.sequence.segments
+    out = {}
+    for j, segment in enumerate(segments):
+        for frame in FEET + HANDS:
+            touches = j + 1 < len(kin_plan.planned.contacts) and frame in kin_plan.planned.contacts[j + 1]
+            if segment.role(frame) == "motion" and (touches or (frame in FEET and j == len(segments) - 1)):
+                out[(float(times[j + 1]), frame)] = kin_plan.trajectories[frame].position(times[j + 1])[0]
+    return out
 
 
 def _as_arrays(plan) -> dict:
@@ -101,7 +85,7 @@ def _last_joint(model: pin.Model, joint: int) -> int:
 
 
 def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
-                   targets: Mapping | None = None) -> DynamicVerification:
+                   targets: Mapping | None = None) -> Report:
     """Run every check (see the module docstring). `targets` (optional) maps (segment end time, frame)
     to a world position that the frame must reach within `target_tolerance`."""
     p = _as_arrays(plan)
@@ -218,7 +202,7 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
             pin.framesForwardKinematics(model, data, q[k])
             worst = max(worst, float(np.linalg.norm(data.oMf[robot.frame_ids[frame]].translation - np.asarray(point))))
         checks.append(Check("contact_targets", worst <= target_tolerance, worst, target_tolerance, "m from the Bézier target at the segment end"))
-    return DynamicVerification(tuple(checks))
+    return Report(tuple(checks))
 
 
 def _convex(geometry):

@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan = commands.add_parser("plan", help="plan a motion sequence headless and print a stage table")
     plan.add_argument("sequence", help="*.seq.toml file")
     plan.add_argument("--out", default=None, help="write the plan JSON here")
+    plan.add_argument("--dynamic", action="store_true", help="also run the full-body dynamic stage (slow)")
     plan.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     plan.set_defaults(handler=run_plan)
 
@@ -71,15 +72,27 @@ def run_plan(args: argparse.Namespace) -> int:
     scene, robot, sequence = load_inputs(args.sequence, args.robot_path)
     plan = plan_kinematic(scene, robot, sequence)
     print(stage_table(plan))
-    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
-    failures = report.failures()
-    print(f"verify: {len(report.checks) - len(failures)}/{len(report.checks)} checks passed")
-    for check in failures:
-        print(f"  FAIL {check.name} [{check.frame}]: {check.value:.3g} > {check.tolerance:.3g} {check.detail}")
+    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
+    dynamic = None
+    if args.dynamic:
+        from planner_core.dynamic import plan_dynamic
+        from planner_core.verify_dynamic import contact_targets, verify_dynamic
+
+        dynamic = plan_dynamic(plan, robot, scene, progress=print_progress)
+        print(f"dynamic: status {dynamic.status}, {dynamic.report.iterations} iterations")
+        reports.append(("dynamic", verify_dynamic(dynamic, robot, scene, targets=contact_targets(plan))))
+    for stage, report in reports:
+        print(f"verify {stage}: {len(report.checks) - len(report.failed)}/{len(report.checks)} checks passed")
+        for check in report.failed:
+            print(f"  FAIL {check.name} {check.frame}: {check.value:.3g} (tolerance {check.tolerance:.3g}) {check.detail}")
     if args.out:
-        write_plan(args.out, plan)
+        write_plan(args.out, plan, dynamic)
         print(f"wrote {args.out}")
-    return 0 if report.passed else 1
+    return 0 if all(report.passed for _, report in reports) else 1
+
+
+def print_progress(iteration: int, cost: float, gap: float) -> None:
+    print(f"  iteration {iteration:4d}  cost {cost:.4g}  feasibility gap {gap:.3g}", flush=True)
 
 
 def stage_table(plan) -> str:
@@ -111,10 +124,16 @@ def run_check(args: argparse.Namespace) -> int:
     scene = load_scene(sequence.environment)
     robot = load_robot(sequence.robot, search_path=args.robot_path)
     plan = kinematic_plan_from_dict(document, args.plan, scene, robot)
-    report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
-    print(report.table())
-    print("PASS" if report.passed else f"FAIL: {len(report.failures())} checks failed")
-    return 0 if report.passed else 1
+    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
+    if "dynamic" in document:
+        from planner_core.verify_dynamic import contact_targets, verify_dynamic
+
+        reports.append(("dynamic", verify_dynamic(document["dynamic"], robot, scene, targets=contact_targets(plan))))
+    for stage, report in reports:
+        print(f"{stage} plan:\n{report.table()}")
+    failed = sum(len(report.failed) for _, report in reports)
+    print("PASS" if not failed else f"FAIL: {failed} checks failed")
+    return 0 if not failed else 1
 
 
 def run_reach(args: argparse.Namespace) -> int:
