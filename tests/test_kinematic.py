@@ -50,6 +50,11 @@ def test_shipped_sequence_plans_and_verifies(path):
     # every piece lies in a region grown for its own frame
     for frame, trajectory in plan.trajectories.items():
         assert {p.region for p in trajectory.pieces} <= set(plan.frame_regions[frame])
+    # the relaxed knee–foot link stays close to the real one (never sags onto the foot)
+    times = np.linspace(0.0, plan.duration, 1501)
+    for foot, knee in (("LF", "LK"), ("RF", "RK")):
+        distance = np.linalg.norm(plan.trajectories[foot].position(times) - plan.trajectories[knee].position(times), axis=1)
+        assert distance.min() >= 0.75 * robot.knee_foot_length[foot], (foot, distance.min())
 
 
 def test_bezier_curves_are_continuous_to_second_order(g1_knee_knocker):

@@ -39,6 +39,10 @@ from .families import Families
 from .timing import PieceSpec
 
 
+#: Fraction of the knee–foot link length below which the shorter relaxed link is penalised.
+STRETCH_FRACTION = 0.8
+
+
 @dataclass(frozen=True)
 class BezierOptions:
     #: Degree of every Bézier piece. 6 is the lowest that leaves a free control point between rest
@@ -47,6 +51,9 @@ class BezierOptions:
     order: int = 6
     #: Weights α_d of the squared d-th derivative in the cost, d = 1, 2, 3 (jerk by default).
     derivative_weights: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    #: Penalty (per metre, per difference control point) on a knee–foot link shorter than
+    #: STRETCH_FRACTION of its length along the standing shin direction.
+    stretch_weight: float = 10.0
 
 
 @dataclass
@@ -192,13 +199,21 @@ def build_bezier(
         known[frame] = cp.Parameter((len(rows), 3), name=f"known_{frame}")
         hard.append(Y[rows] == known[frame])
 
+    stretch = 0
     for knee, foot in FOOT_OF.items():
         S_F, S_K, segments = breakpoint_restrictions(pieces[foot], pieces[knee], order, planned.sequence.times)
         link = cp.Variable((S_F.shape[0], 3), name=f"link_{foot}")
         hard.append(link == S_F @ control[foot] - S_K @ control[knee])
         families.add("rigid link", foot, "norm", link, link_length[foot], segments)
+        # the relaxed link ||x_F − x_K|| <= l lets the knee sag onto the foot: penalise every
+        # difference control point whose extent along the standing shin direction (ankle → knee)
+        # falls below STRETCH_FRACTION of the link, the Bézier counterpart of barrier (8)
+        shin = np.asarray(planned.start[knee]) - np.asarray(planned.start[foot])
+        extent = link @ (-shin / np.linalg.norm(shin))
+        stretch = stretch + cp.sum(cp.pos(STRETCH_FRACTION * link_length[foot] - extent))
 
     cost = sum(cp.sum_squares(jerk_factor(pieces[f], order, options.derivative_weights) @ control[f]) for f in FRAMES)
+    cost = cost + options.stretch_weight * stretch
     problem = cp.Problem(cp.Minimize(cost), families.strict() + hard)
     built = BezierProblem(problem, control, known, known_rows, known_values, pieces, families, hard, order)
     built.set_known(planned)
