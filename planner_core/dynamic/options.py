@@ -61,9 +61,11 @@ class DynamicOptions:
             Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
             The value is recorded in the plan and the verification uses the same model.
     contact_damping: Baumgarte velocity gain (1/s) of the contact models (position gain 0).
-    initial_guess: "static" (standing pose, gravity-compensating torques, the paper's), "ik"
-            (inverse kinematics of the Bézier references per knot), or "best" (solve from both and keep
-            the better: converged first, then lower cost).
+    initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
+            G1 knee-knocker it ends at cost 2.4e3 clear of the sill, where the paper's "static" guess
+            stalls at 2.1e4 with a knee 15 cm inside it), "static" (standing pose with
+            gravity-compensating torques), or "best" (solve from both and keep the better:
+            converged first, then lower cost).
     max_iterations, time_limit_s: solver budget; the time limit is checked after every iteration.
     threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
     stop_threshold: FDDP stopping criterion (th_stop).
@@ -87,7 +89,7 @@ class DynamicOptions:
     contact_damping: float = 30.0
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
-    initial_guess: str = "static"
+    initial_guess: str = "ik"
     max_iterations: int = 150
     time_limit_s: float = 120.0
     threads: int = 1
