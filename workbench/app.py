@@ -24,11 +24,15 @@ from .editor import Editor, guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
 from .cli import DEFAULT_HOST, DEFAULT_PORT
 from .plots import Plots
-from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, guide_configuration, interpolate_configuration
+from planner_core.ik import FrameFollower, guide_configuration
+
+from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
 from .session import PlanResult, Session, packaged_sequences
 
 PLAY_FPS = 20.0
+#: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
+GUIDE_IK_ITERATIONS = 6
 
 
 def absolute_references(sequence: MotionSequence) -> MotionSequence:
@@ -57,6 +61,9 @@ class Workbench:
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
         self._stop = threading.Event()
+        self._pose_lock = threading.Lock()      # one IK follower (and its pin.Data) for every caller
+        self._follower: FrameFollower | None = None
+        self._last_pose: np.ndarray | None = None
         self.view = SceneView(server)
         server.scene.set_up_direction("+z")
         self.view.draw_environment(session.scene)
@@ -157,7 +164,17 @@ class Workbench:
             return interpolate_configuration(self.session.robot.model, np.asarray(self.dynamic["t"]), np.asarray(self.dynamic["q"]), t)
         result = self.session.result
         plan = result.plan if result is not None and result.plan is not None else self.view.plan
-        return guide_configuration(self.session.robot, self.session.scene, plan, t)
+        robot = self.session.robot
+        if plan is None:
+            return robot.standing_configuration(self.session.sequence.start_in(self.session.scene))
+        with self._pose_lock:
+            if self._follower is None or self._follower.robot is not robot:
+                self._follower = FrameFollower(robot)
+                self._last_pose = None
+            guess = self._last_pose if self._last_pose is not None else robot.standing_configuration(plan.sequence.start_in(self.session.scene))
+            # a few warm-started Gauss-Newton steps per redraw keep GUI callbacks short
+            self._last_pose = guide_configuration(self._follower, plan, t, guess, iterations=GUIDE_IK_ITERATIONS)
+            return self._last_pose
 
     def show_time(self, t: float | None = None) -> None:
         t = self.time if t is None else t

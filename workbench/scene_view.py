@@ -127,17 +127,6 @@ class RobotView:
         self.handles = []
 
 
-def guide_configuration(robot: Robot, scene: Scene, plan: KinematicPlan | None, t: float) -> np.ndarray:
-    """The configuration drawn for the kinematic guide: the standing pose carried by the torso's
-    displacement along its planned trajectory (the kinematic stage plans frame positions, not joints;
-    the dynamic result, when there is one, is drawn instead)."""
-    q = robot.standing_configuration(scene.start)
-    if plan is not None:
-        torso = plan.trajectories["T"]
-        q[:3] += torso.position([t])[0] - torso.position([0.0])[0]
-    return q
-
-
 def interpolate_configuration(model: pin.Model, times: np.ndarray, qs: np.ndarray, t: float) -> np.ndarray:
     """q(t) from the dynamic knots, with pin.interpolate between neighbours."""
     times = np.asarray(times, dtype=float)

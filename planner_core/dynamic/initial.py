@@ -3,8 +3,7 @@
 static: the paper's: every state is the standing pose at rest, every control the torques that hold it
         against gravity with the node's contacts (Crocoddyl's quasiStatic).
 ik:     every node's configuration solves the inverse kinematics of the Bézier references at its time
-        (damped Gauss-Newton with Pinocchio, warm-started from the previous node; feet flat, torso
-        upright, a small pull towards the standing posture); velocities from finite differences
+        (planner_core.ik, warm-started from the previous node); velocities from finite differences
         consistent with the symplectic Euler integrator (v_{k+1} = (q_{k+1} ⊖ q_k) / dt_k); controls
         quasi-static at each state.
 """
@@ -14,58 +13,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET, FRAMES
-
-IK_ITERATIONS = 15
-IK_DAMPING = 1e-3
-IK_MAX_STEP = 0.2   # rad (or m) per Gauss-Newton step
-IK_POSTURE = 1e-2
-
+from ..ik import FrameFollower
 
 def ik_configurations(dp, robot) -> np.ndarray:
-    """One configuration per node (len(nodes) × nq) following the references (see the module docstring)."""
-    model = dp.model
-    data = model.createData()
-    nq, nv = model.nq, model.nv
-    q = dp.x0[:nq].copy()
-    q_posture = dp.x0[:nq].copy()
-    pin.framesForwardKinematics(model, data, q)
-    rotations = {f: data.oMf[robot.frame_ids[f]].rotation.copy() for f in ("T", *FEET)}
-    weights = {"T": 1.0, "LF": 3.0, "RF": 3.0, "LK": 0.05, "RK": 0.05, "LH": 0.3, "RH": 0.3}
-    lower = np.concatenate([np.full(7, -np.inf), robot.position_lower])
-    upper = np.concatenate([np.full(7, np.inf), robot.position_upper])
-    out = np.zeros((len(dp.nodes), nq))
-    for index, node in enumerate(dp.nodes):
-        for _ in range(IK_ITERATIONS):
-            pin.forwardKinematics(model, data, q)
-            pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacements(model, data)
-            rows, errors = [], []
-            for frame in FRAMES:
-                fid = robot.frame_ids[frame]
-                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-                w = weights[frame] * (3.0 if frame in node.contacts else 1.0)
-                rows.append(w * J[:3])
-                errors.append(w * (dp.references[frame][index] - data.oMf[fid].translation))
-                if frame in rotations:
-                    R = data.oMf[fid].rotation
-                    rows.append(w * J[3:])
-                    errors.append(w * (R @ pin.log3(R.T @ rotations[frame])))
-            dq_posture = pin.difference(model, q, q_posture)
-            rows.append(IK_POSTURE * np.eye(nv))
-            errors.append(IK_POSTURE * dq_posture)
-            A = np.vstack(rows)
-            e = np.concatenate(errors)
-            dq = np.linalg.solve(A.T @ A + IK_DAMPING * np.eye(nv), A.T @ e)
-            step = np.linalg.norm(dq)
-            if step > IK_MAX_STEP:
-                dq *= IK_MAX_STEP / step
-            q = pin.integrate(model, q, dq)
-            q[7:] = np.clip(q[7:], lower[7:], upper[7:])
-            if np.linalg.norm(dq) < 1e-6:
-                break
-        out[index] = q
-    return out
+    """One configuration per node (len(nodes) × nq) following the references (planner_core.ik)."""
+    follower = FrameFollower(robot, dp.model, dp.x0[:dp.model.nq])
+    return follower.follow(dp.x0[:dp.model.nq], dp.references, [node.contacts for node in dp.nodes])
 
 
 def states_from_configurations(dp, configurations: np.ndarray) -> list[np.ndarray]:
