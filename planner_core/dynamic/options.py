@@ -17,6 +17,10 @@ DEFAULT_FRICTION = 0.6
 class DynamicWeights:
     """Cost weights (dimensionless multipliers of squared residuals in SI units).
 
+    Friction 1e7, contact velocity 1e6 and CoP 1e6 are the values with which the G1 knee-knocker
+    crossing passes every independent check (friction 1e-4·mg, slip 0.7 cm/s, CoP inside the sole);
+    at 1e4/1e5/1e4 it converged faster but left friction at 7.5e-2·mg and slip at 1.9 cm/s.
+
     Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
     """
 
@@ -29,9 +33,9 @@ class DynamicWeights:
     posture: float = 1e0           # joints to the standing pose (rad)
     velocity: float = 1e1          # joint and base velocities (rad/s, m/s)
     control: float = 1e3           # torques normalised by their limits
-    friction: float = 1e4          # barrier on the linearised friction cone (N)
-    contact_velocity: float = 1e5  # contact points at rest while in contact (m/s, rad/s)
-    cop: float = 1e4               # barrier on the centre-of-pressure box (N, N·m)
+    friction: float = 1e7          # barrier on the linearised friction cone (N)
+    contact_velocity: float = 1e6  # contact points at rest while in contact (m/s, rad/s)
+    cop: float = 1e6               # barrier on the centre-of-pressure box (N, N·m)
     torque_limits: float = 1e2     # barrier on |tau| (N·m) with solver = "fddp"
     joint_limits: float = 1e5      # barrier on joint position and velocity limits
     collision: float = 1e6         # barrier on collision distance (m)
@@ -79,7 +83,7 @@ class DynamicOptions:
     friction_facets: int = 4
     min_normal_force: float = 0.0
     cop_margin: float = 0.1
-    joint_limit_margin: float = 0.01
+    joint_limit_margin: float = 0.02
     velocity_limit_fraction: float = 0.9
     torque_limit_fraction: float = 1.0
     torque_barrier_fraction: float = 0.95
