@@ -78,8 +78,10 @@ class Families:
 
 SOLVERS = ("CLARABEL", "SCS")
 #: Gap 1e-6 and feasibility 1e-7: constraint residuals stay far below verify's 1e-5 m tolerance,
-#: and Clarabel needs two fewer iterations than at its 1e-8 defaults.
-CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7}
+#: and Clarabel needs two fewer iterations than at its 1e-8 defaults. Iterative refinement of the
+#: KKT solves is off: same objective to 1e-8 on the shipped sequences, ~25 % less time per solve
+#: (a solve that fails without it falls back to SCS, recorded in the plan).
+CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "iterative_refinement_enable": False}
 ACCEPTED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 
 
