@@ -4,7 +4,8 @@
     s.t.      ||C a_i|| + a_i·d <= b_i     (i = 1..m),   C symmetric positive definite
 
 for the ellipsoid {C u + d : ||u|| <= 1}. The problem has 9 variables (6 for C, 3 for d), so a
-log-barrier Newton method on a 9×9 system solves it in about a millisecond, where CVXPY would spend
+log-barrier Newton method on a 9×9 system solves it in about a millisecond (dozens of Newton
+steps, each a handful of numpy calls), where CVXPY would spend
 far longer rebuilding the conic problem at every IRIS iteration. The result is certified by the
 barrier's duality gap: log det of the returned C is within `gap` of the optimum, so its volume is
 within a relative `gap` of the maximal one (checked against CVXPY + Clarabel in the tests).
@@ -42,6 +43,8 @@ def vec_from_sym(C: np.ndarray) -> np.ndarray:
 
 #: vec(E_k) of the symmetric basis matrices (9×6 duplication matrix D).
 _DUP = _BASIS.reshape(6, 9).T
+
+
 def _logdet_hessian_map() -> np.ndarray:
     """T (36×81) with vec(D^T (W⊗W) D) = T vec(outer(vec W, vec W)) for any 3×3 W."""
     T = np.zeros((36, 81))
@@ -56,8 +59,7 @@ def _logdet_hessian_map() -> np.ndarray:
 
 
 _LOGDET_HESS = _logdet_hessian_map()
-_I = np.array([i for i, _ in SYM_INDEX])
-_J = np.array([j for _, j in SYM_INDEX])
+#: Barrier weight reduction between centrings.
 MU_FACTOR = 0.02
 
 
@@ -163,8 +165,8 @@ def inscribed_ellipsoid(
 ) -> MvieResult:
     """Solve the MVIE from a strictly feasible start ellipsoid (C0, d0), to duality gap `gap`.
 
-    A (m×3) and b (m,) describe the polytope; any strictly inside ellipsoid is a valid start
-    (IRIS passes the previous iteration's ellipsoid, shrunk). Raises ValueError when the start is
+    A (m×3) and b (m,) describe a bounded polytope; any strictly inside ellipsoid is a valid start
+    (IRIS passes the previous iteration's ellipsoid, scaled). Raises ValueError when the start is
     not strictly feasible. `start_mu` is the first barrier weight: 1 from a rough start, smaller
     to continue from a point already near the optimum of the same polytope.
     """
