@@ -147,7 +147,7 @@ class _Builder:
         self.state = crocoddyl.StateMultibody(self.model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
-        start = kin_plan.sequence.start_in(scene) if hasattr(kin_plan.sequence, "start_in") else scene.start
+        start = kin_plan.sequence.start_in(scene)
         self.x0 = np.concatenate([robot.standing_configuration(start), np.zeros(self.model.nv)])
         self.yaw = float(start.yaw)
         data = self.model.createData()
