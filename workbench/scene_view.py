@@ -154,6 +154,8 @@ class SceneView:
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
     region_handles: dict[str, list] = field(default_factory=dict)
+    #: (frame, id(region)) -> (region, mesh handle): meshes kept across re-plans that reuse regions
+    region_meshes: dict = field(default_factory=dict)
     trajectory_handles: dict[str, object] = field(default_factory=dict)
     knot_handles: dict[str, object] = field(default_factory=dict)
     marker_handles: dict[str, object] = field(default_factory=dict)
@@ -185,7 +187,7 @@ class SceneView:
 
     def clear_environment(self) -> None:
         with self.lock:
-            self.server.scene.remove_by_name("/environment") if hasattr(self.server.scene, "remove_by_name") else None
+            self.server.scene.remove_by_name("/environment")  # the frame and every obstacle/surface under it
 
     def set_robot(self, robot: Robot) -> None:
         with self.lock:
@@ -201,19 +203,24 @@ class SceneView:
         server = self.server
         with self.lock, server.atomic():
             self.plan = plan
-            for handles in self.region_handles.values():
-                for handle in handles:
-                    handle.remove()
+            # regions reused by a warm re-plan are the same objects: keep their meshes, send only new ones
+            wanted = {(frame, id(plan.regions[i])): plan.regions[i] for frame in FRAMES for i in plan.frame_regions.get(frame, ())}
+            for key in [k for k in self.region_meshes if k not in wanted or self.region_meshes[k][0] is not wanted[k]]:
+                self.region_meshes.pop(key)[1].remove()
             self.region_handles = {}
             for frame in FRAMES:
                 color = FRAME_COLORS[frame]
                 handles = []
                 for region_id in plan.frame_regions.get(frame, ()):
-                    vertices, faces = plan.regions[region_id].polytope.faces()
-                    handles.append(server.scene.add_mesh_simple(
-                        f"/regions/{frame}/{region_id}", vertices, faces, color=color, opacity=0.12,
-                        flat_shading=True, visible=self.region_visible[frame],
-                    ))
+                    region = plan.regions[region_id]
+                    key = (frame, id(region))
+                    if key not in self.region_meshes:
+                        vertices, faces = region.polytope.faces()
+                        self.region_meshes[key] = (region, server.scene.add_mesh_simple(
+                            f"/regions/{frame}/{id(region)}", vertices, faces, color=color, opacity=0.12,
+                            flat_shading=True, visible=self.region_visible[frame],
+                        ))
+                    handles.append(self.region_meshes[key][1])
                 self.region_handles[frame] = handles
                 trajectory = plan.trajectories[frame]
                 count = max(2, int(SAMPLES_PER_SECOND * plan.duration) + 1)

@@ -27,6 +27,7 @@ from planner_core.scene import Scene, environments_dir, load_scene
 from planner_core.sequence import MotionSequence, Segment, parse_sequence
 
 DEFAULT_SEQUENCE = "g1_knee_knocker"
+#: Edits closer together than this (s) are planned once; a dragged gizmo sends many per second.
 DEBOUNCE_S = 0.03
 
 
