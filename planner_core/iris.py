@@ -122,11 +122,6 @@ def _obstacle_set(scene: Scene) -> _ObstacleSet:
     )
 
 
-@lru_cache(maxsize=64)
-def _inflated(scene: Scene, margin: float) -> Scene:
-    return scene.inflated(margin) if margin > 0 else scene
-
-
 def least_distance_point(G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
     """argmin ||y|| s.t. G y >= h, by Lawson & Hanson's LDP-through-NNLS; None if infeasible."""
     E = np.vstack([G.T, h[None, :]])
@@ -216,7 +211,7 @@ def grow_region(scene: Scene, seed, options: IrisOptions | None = None) -> Regio
     """
     options = options or IrisOptions()
     seed = np.asarray(seed, dtype=float)
-    grown = _inflated(scene, float(options.clearance))
+    grown = scene.inflated(float(options.clearance))
     check_seed(grown, seed, where="grow_region", field="seed")
     obstacles = _obstacle_set(grown)
     domain_A, domain_b = grown.domain.A, grown.domain.b

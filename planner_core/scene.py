@@ -6,7 +6,7 @@ as H-rep `A x <= b` (unit normals) and V-rep `vertices`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -78,6 +78,7 @@ class Scene:
     start: Start
     seeds: tuple[np.ndarray, ...]
     margin: float = 0.0
+    _inflated: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
     def domain_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -86,12 +87,17 @@ class Scene:
         return vertices.min(axis=0), vertices.max(axis=0)
 
     def inflated(self, margin: float) -> "Scene":
-        """The same scene with every obstacle grown by `margin` (m); used for per-frame clearance."""
+        """The same scene with every obstacle grown by `margin` (m); used for per-frame clearance.
+        Memoised per margin (planning asks for the same few clearances on every re-plan)."""
         if margin < 0:
             raise ValueError("margin must be non-negative")
-        return replace(
-            self, obstacles=tuple(o.inflated(margin) for o in self.obstacles), margin=self.margin + margin
-        )
+        if margin == 0:
+            return self
+        if margin not in self._inflated:
+            self._inflated[margin] = replace(
+                self, obstacles=tuple(o.inflated(margin) for o in self.obstacles), margin=self.margin + margin
+            )
+        return self._inflated[margin]
 
     def obstacle_containing(self, point, tol: float = 0.0) -> Obstacle | None:
         """The first obstacle whose interior holds `point` (deeper than `tol`), else None."""

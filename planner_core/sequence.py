@@ -275,7 +275,7 @@ def scene_ground(scene: Scene, ankle: np.ndarray, robot, foot: str) -> Surface |
 
 def check_target(scene: Scene, robot, target: np.ndarray, where, field: str, frame: str) -> None:
     """Inside the domain and outside every obstacle inflated by the frame's clearance."""
-    grown = scene.inflated(robot.clearance[frame]) if robot.clearance[frame] > 0 else scene
+    grown = scene.inflated(robot.clearance[frame])
     check_seed(grown, target, where=where, field=field, what=f"{frame} target")
 
 

@@ -99,10 +99,11 @@ def test_warm_replan_reuses_the_compiled_problems(g1_knee_knocker):
     scene, robot, sequence = g1_knee_knocker
     planner = KinematicPlanner(scene, robot)
     first = planner.plan(sequence)
-    compiled = planner._compiled
+    compiled = planner._compiled[1]
     moved = with_target(sequence, 0, "LH", np.asarray(sequence.segments[0].motion["LH"]) + [0.0, 0.0, 0.05])
     second = planner.plan(moved)
-    assert planner._compiled is compiled  # same layout: parameters changed, nothing rebuilt
+    assert planner._compiled[1] is compiled  # same layout: parameters changed, nothing rebuilt
+    assert second.solvers["polygonal"] == "kept (same layout)" and second.solvers["bezier"] == "CLARABEL"
     end = second.trajectories["LH"].position(sequence.times[1])[0]
     assert np.linalg.norm(end - (np.asarray(first.planned.targets[0]["LH"]) + [0, 0, 0.05])) < 1e-4
     assert verify_kinematic(second, scene, robot, reach_polytopes(robot)).passed
@@ -125,3 +126,45 @@ def test_random_target_moves_give_a_verified_plan_or_a_named_infeasibility(g1_kn
         return
     report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
     assert report.passed, report.table()
+
+
+def test_warm_resolve_matches_a_full_solve_of_the_same_problem(g1_knee_knocker):
+    """The working-set re-solve on the reduced problem gives the full problem's optimum."""
+    scene, robot, sequence = g1_knee_knocker
+    planner = KinematicPlanner(scene, robot)
+    planner.plan(sequence)
+    for delta in ([0.0, 0.0, 0.05], [0.12, -0.08, -0.1]):
+        moved = with_target(sequence, 0, "LH", np.asarray(sequence.segments[0].motion["LH"]) + delta)
+        warm = planner.plan(moved)
+        assert warm.solvers["polygonal"] == "kept (same layout)"
+        bezier = planner._compiled[1]
+        warm_points = {f: v.value.copy() for f, v in bezier.control.items()}
+        warm_cost = bezier.problem.objective.value
+        bezier.problem.solve(solver="CLARABEL", tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
+        assert abs(warm_cost - bezier.problem.value) <= 1e-4 * abs(bezier.problem.value)
+        worst = max(np.abs(warm_points[f] - v.value).max() for f, v in bezier.control.items())
+        assert worst < 2e-3, f"control points differ by {worst:.2e} m"
+        for constraint in bezier.problem.constraints:
+            assert constraint.violation().max(initial=0.0) < 1e-6
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(*(st.floats(-0.15, 0.15) for _ in range(3))), min_size=2, max_size=4))
+def test_a_live_planner_after_random_moves_gives_verified_plans_or_named_infeasibility(g1_knee_knocker, deltas):
+    """Drag-like edits through one KinematicPlanner (warm working-set re-solves, fallbacks)."""
+    scene, robot, sequence = g1_knee_knocker
+    planner = KinematicPlanner(scene, robot)
+    planner.plan(sequence)
+    target = np.asarray(sequence.segments[2].motion["RH"], dtype=float)
+    for delta in deltas:
+        target = target + np.asarray(delta)
+        try:
+            plan = planner.plan(with_target(sequence, 2, "RH", target))
+        except InfeasibleError as error:
+            assert error.violations or "relaxed" in str(error)
+            continue
+        except SpecError as error:  # moved into an inflated obstacle or out of the domain
+            assert "RH" in str(error)
+            continue
+        report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+        assert report.passed, report.table()

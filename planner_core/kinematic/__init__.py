@@ -1,11 +1,13 @@
 """Kinematic stage (paper IV-B): motion sequence → region sequences → OCP (7) → timing → OCP (15).
 
 `plan_kinematic(scene, robot, sequence)` plans from scratch. `KinematicPlanner` does the same but
-keeps what does not change between calls — IRIS regions per (frame, seed) and the compiled CVXPY
-problems per region layout — so that the workbench's live loop re-plans in milliseconds after a
-target or seed moves. While the layout (region sequence and points per segment) is unchanged, the
-time distribution of the first plan is kept and only the Parameters (start and target points) of
-both OCPs change; a new layout rebuilds both problems.
+keeps what does not change between calls — IRIS regions per (frame, seed), the compiled CVXPY
+Bézier problem per region layout and its near-active rows — so that the workbench's live loop
+re-plans in tens of milliseconds after a target or seed moves. While the layout (region sequence and
+points per segment) is unchanged, the time distribution of the first plan is kept, so OCP (7) is not
+re-solved: only the Parameters (start and target points) of OCP (15) change, and it is re-solved on
+a working set of rows (`active_set`). Should that fail, the whole pipeline runs again before any
+infeasibility is reported; a new layout rebuilds everything.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
 from ..sequence import FRAMES, MotionSequence, PlannedSequence, plan_targets
+from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
 from .families import explain_infeasibility, solve_problem
 from .layout import Layout, build_layout, frame_legs
@@ -53,12 +56,15 @@ class KinematicPlanner:
     robot: object
     options: KinematicOptions = field(default_factory=KinematicOptions)
     _regions: dict = field(default_factory=dict)
-    _compiled: tuple | None = None
+    _compiled: tuple | None = None   # (layout key, BezierProblem, WarmStart)
+    _reach: dict | None = None
 
     def plan(self, sequence: MotionSequence) -> KinematicPlan:
         started = time.perf_counter()
         planned = plan_targets(sequence, self.scene, self.robot)
-        reach = reach_polytopes(self.robot)
+        if self._reach is None:
+            self._reach = reach_polytopes(self.robot)
+        reach = self._reach
         frame_regions = self.grow_regions(planned)
         legs = {f: frame_legs(planned, f, frame_regions[f], self.options.bridge_attempts) for f in FRAMES}
         offsets, regions = {}, []
@@ -69,29 +75,45 @@ class KinematicPlanner:
         iris_done = time.perf_counter()
 
         key = layout_key(layout, regions, sequence)
-        if self._compiled is None or self._compiled[0] != key:
-            polygonal = build_polygonal(layout, regions, reach, self.robot.knee_foot_length, self.options.polygonal)
-            polygonal_solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
-            paths = polygonal.solution()
-            pieces = distribute_time(sequence, layout, paths, self.options.min_piece_fraction)
-            bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
-            self._compiled = (key, polygonal, bezier)
-        else:
-            _, polygonal, bezier = self._compiled
-            polygonal.layout = layout
-            polygonal.set_known()
-            polygonal_solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
+        timings = {"iris": iris_done - started, "polygonal": 0.0}
+        solvers = {}
+        if self._compiled is not None and self._compiled[0] == key:
+            _, bezier, warm = self._compiled
             bezier.set_known(planned)
-        polygonal_done = time.perf_counter()
-        bezier_solver = self.solve(bezier.problem, "Bézier OCP (15)", bezier.families, bezier.hard, layout)
+            solvers["polygonal"] = "kept (same layout)"
+            solvers["bezier"], warm = resolve(bezier.problem, warm)
+            if warm is not None:
+                self._compiled = (key, bezier, warm)
+        if solvers.get("bezier") != "CLARABEL":
+            # first plan of this layout, or the warm re-solve with the kept time distribution did
+            # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
+            polygonal_started = time.perf_counter()
+            pieces, solvers["polygonal"] = self.time_distribution(sequence, layout, regions, reach)
+            timings["polygonal"] = time.perf_counter() - polygonal_started
+            bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
+            solvers["bezier"], warm = self.solve_cold(bezier, layout)
+            self._compiled = (key, bezier, warm)
         done = time.perf_counter()
-        return assemble_plan(
-            sequence, planned, regions, frame_regions, offsets, bezier,
-            timings={"iris": iris_done - started, "polygonal": polygonal_done - iris_done,
-                     "bezier": done - polygonal_done, "total": done - started},
-            solvers={"polygonal": polygonal_solver, "bezier": bezier_solver},
-            scene=self.scene, robot=self.robot,
-        )
+        timings["bezier"] = done - started - timings["iris"] - timings["polygonal"]
+        timings["total"] = done - started
+        return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, timings=timings,
+                             solvers=solvers, scene=self.scene, robot=self.robot)
+
+    def time_distribution(self, sequence, layout: Layout, regions, reach) -> tuple[dict, str]:
+        """Solve OCP (7) and distribute each segment's time over the frames' pieces."""
+        polygonal = build_polygonal(layout, regions, reach, self.robot.knee_foot_length, self.options.polygonal)
+        solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
+        return distribute_time(sequence, layout, polygonal.solution(), self.options.min_piece_fraction), solver
+
+    def solve_cold(self, bezier: BezierProblem, layout: Layout) -> tuple[str, WarmStart]:
+        """Solve a freshly built OCP (15) on all its rows; the near-active ones seed later re-solves."""
+        solver, warm = solve_full(bezier.problem)
+        if solver == "infeasible":
+            raise explain_infeasibility("Bézier OCP (15)", bezier.families, bezier.hard, len(layout.points_per_segment))
+        if solver != "CLARABEL":  # numerical trouble: the solver chain with its SCS fallback
+            solver = self.solve(bezier.problem, "Bézier OCP (15)", bezier.families, bezier.hard, layout)
+            return solver, WarmStart(np.arange(0))  # no working set known: re-solves add rows as needed
+        return solver, warm
 
     def solve(self, problem, stage: str, families, hard, layout: Layout) -> str:
         solver = solve_problem(problem, stage)
@@ -106,7 +128,7 @@ class KinematicPlanner:
         for frame in FRAMES:
             clearance = float(self.robot.clearance[frame])
             options = IrisOptions(**{**self.options.iris.__dict__, "clearance": clearance})
-            grown = self.scene.inflated(clearance) if clearance > 0 else self.scene
+            grown = self.scene.inflated(clearance)
             cache = self._regions.setdefault(frame, ({}, {}))
             regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1])
             seeds = [planned.start[frame]] + [t[frame] for t in planned.targets if frame in t]

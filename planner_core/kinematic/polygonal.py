@@ -14,8 +14,7 @@ the foot reaches ahead over the sill or steps sideways, so a signed barrier ther
 exactly the motions we need. Pushing the knee up against ||x_F − x_K|| <= l keeps the relaxed
 link close to its true length, as the paper intends.
 
-The problem is built once per layout with cp.Parameters for the known points (DPP), so moving a
-target re-solves without re-canonicalising.
+It is solved once per layout: warm re-plans keep its time distribution (see the package docstring).
 """
 
 from __future__ import annotations
@@ -38,19 +37,12 @@ class PolygonalOptions:
     barrier_weight: float = 0.02
 
 
-@dataclass
+@dataclass(frozen=True)
 class PolygonalProblem:
-    layout: Layout
     problem: cp.Problem
     points: dict[str, cp.Variable]
-    known: dict[str, cp.Parameter]
-    known_index: dict[str, list[int]]
     families: Families
     equalities: list[cp.Constraint]
-
-    def set_known(self) -> None:
-        for frame, parameter in self.known.items():
-            parameter.value = np.array([self.layout.frames[frame].known[i] for i in self.known_index[frame]])
 
     def solution(self) -> dict[str, np.ndarray]:
         return {frame: np.asarray(var.value) for frame, var in self.points.items()}
@@ -68,8 +60,6 @@ def build_polygonal(
     points = {f: cp.Variable((count, 3), name=f"x_{f}") for f in FRAMES}
     families = Families()
     equalities: list[cp.Constraint] = []
-    known: dict[str, cp.Parameter] = {}
-    known_index: dict[str, list[int]] = {}
 
     for frame in FRAMES:
         frame_layout = layout.frames[frame]
@@ -85,9 +75,7 @@ def build_polygonal(
             polytope = reach[frame]
             families.add("reach", frame, "linear", (x - points["T"]) @ polytope.A.T, polytope.b[None, :], segment_of_point)
         index = sorted(frame_layout.known)
-        known_index[frame] = index
-        known[frame] = cp.Parameter((len(index), 3), name=f"known_{frame}")
-        equalities.append(x[index] == known[frame])
+        equalities.append(x[index] == np.array([frame_layout.known[i] for i in index]))
         for group in frame_layout.equal:
             if len(group) > 1:
                 equalities.append(x[list(group[1:])] == np.ones((len(group) - 1, 1)) @ x[group[0]][None, :])
@@ -99,6 +87,4 @@ def build_polygonal(
     length = sum(cp.sum(cp.norm(points[f][1:] - points[f][:-1], 2, axis=1)) for f in FRAMES)
     objective = cp.Minimize(length + options.barrier_weight * barrier)
     problem = cp.Problem(objective, families.strict() + equalities)
-    built = PolygonalProblem(layout, problem, points, known, known_index, families, equalities)
-    built.set_known()
-    return built
+    return PolygonalProblem(problem, points, families, equalities)
