@@ -6,6 +6,8 @@ changed; the sequence TOML writer round-trip; the dynamic job machinery against 
 
 from __future__ import annotations
 
+import base64
+import re
 import time
 import tomllib
 from pathlib import Path
@@ -20,6 +22,7 @@ from planner_core.sequence import parse_sequence  # noqa: E402
 from workbench import seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
+from workbench.plots import force_series  # noqa: E402
 from workbench.session import Session, packaged_sequences  # noqa: E402
 
 KNEE_KNOCKER = packaged_sequences()["g1_knee_knocker"]
@@ -281,3 +284,34 @@ def test_crashed_dynamic_job_reports_and_server_survives(workbench, target, text
         wb.dynamic_target = "dynamic_standin:quick_plan"
         wb.editor.duration.value = 3.0
         settle(wb)
+
+
+def test_html_recording_is_self_contained(workbench):
+    """The recording embeds the viser client and the serialized scene: it opens offline."""
+    wb = workbench
+    started = time.perf_counter()
+    press(wb.html_button)
+    elapsed = time.perf_counter() - started
+    name, content = wb.last_download
+    html = content.decode("utf-8")
+    assert name.endswith(".html") and html.lstrip().lower().startswith("<!doctype html")
+    assert "window.__VISER_EMBED_DATA__=" in html
+    remote = re.findall(r'(?:src|href)="(https?://[^"]+)"', html)
+    assert not remote, f"the page loads {remote[:3]} from the network"
+    payload = html.split('window.__VISER_EMBED_DATA__="', 1)[1].split('"', 1)[0]
+    assert len(base64.b64decode(payload)) > 100_000     # robot meshes, obstacles, regions, frames
+    assert not wb.html_button.disabled and elapsed < 120.0
+
+
+def test_friction_margin_uses_the_touched_surface_normal():
+    """A hand on a jamb (normal along +y): pushing along the normal has margin μ|f|, a force
+    along the wall with the same size has a negative margin; outside the span there is none."""
+    result = {
+        "t": [0.0, 1.0, 2.0],
+        "contacts": [{"frame": "LH", "t0": 0.5, "t1": 2.0, "normal": [0.0, 1.0, 0.0], "mu": 0.5}],
+        "forces": {"LH": [[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]]},
+    }
+    labels, (t, normal, margin) = force_series(result)
+    assert labels == ["LH normal (N)", "LH friction margin (N)"]
+    assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
+    assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from planner_core.dynamic.options import DynamicOptions
 from planner_core.reach import reach_polytopes
 from planner_core.sequence import FRAMES, MotionSequence
 
@@ -55,6 +56,7 @@ class Workbench:
         self.playing = False
         self.job: DynamicJob | None = None
         self.job_state: JobState | None = None
+        self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
         self.dynamic: dict | None = None
         self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
@@ -221,10 +223,13 @@ class Workbench:
             return
         self.run_button.disabled = True
         try:
+            options = DynamicOptions()
+            self.iteration_budget = options.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
                 folder=str(self.session.path.parent) if self.session.path else "",
                 robot_path=self.session.robot_path,
+                options=options.to_dict(),
             )
             self.dynamic_generation = self.session.generation
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
@@ -249,8 +254,7 @@ class Workbench:
         if state.status in ("starting", "running"):
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
-            budget = 150.0
-            self.progress.value = float(min(100.0, 100.0 * state.iteration / budget))
+            self.progress.value = float(min(100.0, 100.0 * state.iteration / self.iteration_budget))
             if state.history and len(state.history) % 2 == 0:
                 self.plots.show_cost(state.history)
             return

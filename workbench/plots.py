@@ -6,8 +6,6 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from planner_core.dynamic.options import DEFAULT_FRICTION
-
 from .colors import FRAME_COLORS
 
 
@@ -25,13 +23,15 @@ def torque_series(result: dict, torque_limit: np.ndarray) -> tuple[np.ndarray, .
     return t, ratio, np.ones_like(t)
 
 
-def force_series(result: dict, mu: float = DEFAULT_FRICTION) -> tuple[list[str], tuple[np.ndarray, ...]]:
-    """Per contact frame: normal force f_z (N) and friction margin μ f_z − ||f_xy|| (N).
+def force_series(result: dict) -> tuple[list[str], tuple[np.ndarray, ...]]:
+    """Per contact frame: normal force f·n (N) and friction margin μ f·n − ||f − (f·n) n|| (N).
 
-    Forces are world-axes contact forces; the margin uses z as the cone axis (feet on the ground);
-    hands on jambs have a horizontal cone and their margin is the report's number, not this plot's.
+    n and μ come from the result's contact spans (the touched surface: vertical for the feet,
+    horizontal for a hand on a jamb); outside its spans a frame carries no force and both are 0.
+    Forces are the world-axes force part of each contact wrench.
     """
     forces = result.get("forces", {}) or {}
+    spans = result.get("contacts", []) or []
     t = np.asarray(result.get("t", []), dtype=float)
     labels, columns = [], []
     for frame, values in forces.items():
@@ -39,11 +39,18 @@ def force_series(result: dict, mu: float = DEFAULT_FRICTION) -> tuple[list[str],
         if f.ndim != 2 or len(f) == 0:
             continue
         n = min(len(t), len(f))
-        normal = f[:n, 2]
-        margin = mu * normal - np.linalg.norm(f[:n, :2], axis=1)
+        t, f = t[:n], f[:n, :3]
+        normal_force, margin = np.zeros(n), np.zeros(n)
+        for span in (s for s in spans if s.get("frame") == frame):
+            inside = (t >= span["t0"] - 1e-9) & (t <= span["t1"] + 1e-9)
+            axis = np.asarray(span.get("normal", (0.0, 0.0, 1.0)), dtype=float)
+            axis = axis / np.linalg.norm(axis)
+            along = f[inside] @ axis
+            tangential = np.linalg.norm(f[inside] - along[:, None] * axis, axis=1)
+            normal_force[inside] = along
+            margin[inside] = float(span.get("mu", 0.0)) * along - tangential
         labels += [f"{frame} normal (N)", f"{frame} friction margin (N)"]
-        columns += [normal, margin]
-        t = t[:n]
+        columns += [normal_force, margin]
     if not columns:
         return [], (np.zeros(2), np.zeros(2))
     return labels, (t, *columns)
