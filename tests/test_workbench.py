@@ -315,3 +315,31 @@ def test_friction_margin_uses_the_touched_surface_normal():
     assert labels == ["LH normal (N)", "LH friction margin (N)"]
     assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
     assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])
+
+
+def test_pickers_switch_sequence_environment_and_robot():
+    """The packaged-sequence, environment and robot pickers reload what changed and re-plan."""
+    session = Session.open(str(KNEE_KNOCKER))
+    server = viser.ViserServer(host="127.0.0.1", port=0)
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    try:
+        session.wait_for(0, PLAN_TIMEOUT_S)
+        editor = wb.editor
+        editor.sequence_dropdown.value = "g1_high_step_rail"
+        result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
+        assert result.ok, result.message
+        assert result.plan.environment == "high_step_rail" and session.scene.name == "high_step_rail"
+        assert Path(session.sequence.path).name == "g1_high_step_rail.seq.toml"
+
+        editor.robot_dropdown.value = "talos"
+        result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
+        assert session.robot.name == "talos" and result.sequence.robot.endswith("talos")
+        assert result.ok or result.error is not None    # a G1 sequence on Talos may not fit; it must say why
+        assert (result.plan is None) == (result.error is not None)
+
+        editor.env_dropdown.value = "knee_knocker"
+        result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
+        assert session.scene.name == "knee_knocker" and result.sequence.environment.endswith("knee_knocker")
+    finally:
+        wb.close()
+        server.stop()
