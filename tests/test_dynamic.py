@@ -213,3 +213,39 @@ def test_distance_residual_matches_finite_differences():
         dx[i] = eps
         numeric[:, i] = (evaluate(state.integrate(x, dx)) - evaluate(state.integrate(x, -dx))) / (2 * eps)
     assert np.allclose(Rx, numeric, atol=1e-5), np.abs(Rx - numeric).max()
+
+
+def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
+    """On the planned G1 crossing (coarse knots) every running node bounds each frame not in
+    contact by its region box, and the bounds hold the Bézier reference of that node."""
+    import crocoddyl
+
+    from planner_core.dynamic.problem import build_problem
+    from planner_core.dynamic.region_boxes import frame_boxes
+    from planner_core.kinematic import plan_kinematic
+    from planner_core.sequence import FRAMES, load_sequence
+
+    from test_kinematic import SEQUENCES
+
+    robot, scene = load_robot("g1"), load_scene("knee_knocker")
+    kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
+    problem = build_problem(kin, robot, scene, DynamicOptions(knots=(4, 4, 4, 4, 4), initial_guess="static"))
+    times = np.array([n.t for n in problem.nodes])
+    checked = 0
+    for index, (node, model) in enumerate(zip(problem.nodes, problem.problem.runningModels)):
+        if node.kind != "running":
+            continue
+        costs = model.differential.costs.costs
+        for frame in FRAMES:
+            name = f"region_{frame}"
+            assert (name in costs.todict()) == (frame not in node.contacts), (index, frame)
+            if frame in node.contacts:
+                continue
+            bounds = costs[name].cost.activation.bounds
+            lo, hi = frame_boxes(kin, frame, times[index:index + 1])
+            assert np.allclose(bounds.lb, lo[0]) and np.allclose(bounds.ub, hi[0])
+            reference = problem.references[frame][index]
+            assert np.all(bounds.lb <= reference + 1e-9) and np.all(reference <= bounds.ub + 1e-9)
+            assert isinstance(costs[name].cost.residual, crocoddyl.ResidualModelFrameTranslation)
+            checked += 1
+    assert checked > 50

@@ -39,6 +39,7 @@ class DynamicWeights:
     torque_limits: float = 1e2     # barrier on |tau| (N·m) with solver = "fddp"
     joint_limits: float = 1e5      # barrier on joint position and velocity limits
     collision: float = 1e6         # barrier on collision distance (m)
+    region: float = 1e6            # barrier keeping frames in boxes inside their IRIS regions (m)
     impulse_track: float = 1e5     # landing frame position at an impulse (m)
     terminal_track: float = 1e5    # every frame's final reference (m)
     terminal_posture: float = 1e2  # the standing pose at the end (rad)
@@ -57,8 +58,11 @@ class DynamicOptions:
     min_normal_force: lower bound (N) on every contact's normal force in the cone barrier.
     cop_margin: fraction of the sole half-extents kept free of the centre of pressure (0 = whole sole).
     joint_limit_margin: rad kept from each joint position limit in the barrier.
-    collision: put a barrier on coal distances between the robot's collision geometry and the
-            obstacles (at knots whose reference passes within `collision_activation` m).
+    region_barrier: keep every planned frame not in contact inside an axis-aligned box within the
+            IRIS region of its Bézier piece at that knot (native Crocoddyl bounds, cheap).
+    collision: also put a barrier on coal distances between the robot's collision geometry and the
+            obstacles (at knots whose reference passes within `collision_activation` m); a Python
+            residual, 0.5–1.3 s per iteration on the G1 crossing, so off by default.
     collision_margin: distance (m) below which the barrier acts.
     armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
@@ -87,7 +91,8 @@ class DynamicOptions:
     velocity_limit_fraction: float = 0.9
     torque_limit_fraction: float = 1.0
     torque_barrier_fraction: float = 0.95
-    collision: bool = True
+    collision: bool = False
+    region_barrier: bool = True
     collision_margin: float = 0.02
     collision_activation: float = 0.10
     contact_damping: float = 30.0

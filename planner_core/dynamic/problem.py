@@ -14,7 +14,8 @@ reference (by role: motion, fixed, knee, free; frames in contact are held by the
 orientation of swing feet, torso orientation, posture and velocity regularisation, torques normalised
 by their limits; quadratic barriers on the friction cone (μ per surface, cone axis = the surface
 normal, so a hand on a jamb has a horizontal cone), on the centre-of-pressure box of every foot, on
-joint position and velocity limits, and on coal distances to the obstacles. Torque limits are a
+joint position and velocity limits, on every frame not in contact staying in a box inside its IRIS
+region (region_boxes), and optionally on coal distances to the obstacles. Torque limits are a
 control box (SolverBoxFDDP). The terminal node asks for the final references, standing posture and
 zero velocity.
 """
@@ -32,6 +33,7 @@ from ..errors import SpecError
 from ..sequence import FEET, FRAMES, HANDS
 from .collision import DistanceResidual, obstacle_shapes, robot_shapes, signed_distance
 from .options import DynamicOptions
+from .region_boxes import frame_boxes
 
 BIG = 1e10
 SOLE_FRAME = "mcplan_sole_{}"
@@ -243,6 +245,16 @@ class _Builder:
             self._add(costs, "torque_limits", crocoddyl.ResidualModelControl(self.state, self.nu), self.w.torque_limits,
                       crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(-bound, bound)))
 
+    def _region_barrier(self, costs, node: Node, index: int):
+        """Frames not in contact stay in a box inside their region (see region_boxes)."""
+        for frame in FRAMES:
+            if frame in node.contacts or frame not in self.boxes:   # synthetic plans have no regions
+                continue
+            lo, hi = self.boxes[frame]
+            residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.robot.frame_ids[frame], np.zeros(3), self.nu)
+            self._add(costs, f"region_{frame}", residual, self.w.region,
+                      crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lo[index], hi[index])))
+
     def _collision(self, costs, pairs):
         if not pairs:
             return
@@ -283,6 +295,8 @@ class _Builder:
         nodes = build_nodes(self.kin, self.options)
         times = np.array([n.t for n in nodes])
         self.references = {f: self.kin.trajectories[f].position(times) for f in FRAMES}
+        boxes = {f: frame_boxes(self.kin, f, times) for f in FRAMES} if self.options.region_barrier and self.scene.obstacles else {}
+        self.boxes = {f: box for f, box in boxes.items() if box is not None}
         pairs_per_node = self._collision_pairs(nodes, collision_configurations)
         running, terminal = [], None
         for index, node in enumerate(nodes):
@@ -311,6 +325,7 @@ class _Builder:
                 self._regularisation(costs, self.w.posture, self.w.velocity)
                 self._control(costs)
                 self._collision(costs, pairs_per_node[index])
+                self._region_barrier(costs, node, index)
             dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
                 self.state, self.actuation, self._contacts(node), costs, self.options.contact_inverse_damping, True)
             if self.options.solver == "boxfddp":
