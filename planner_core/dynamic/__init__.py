@@ -30,7 +30,7 @@ from .solve import Progress, is_cancelled, run_solver, set_openmp_threads
 __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "ContactSpan",
            "FrameTracking", "DEFAULT_FRICTION"]
 
-_RANK = {"converged": 0, "max_iterations": 1, "time_limit": 2, "cancelled": 3}
+_RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "cancelled": 4}
 
 
 def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, progress: Progress | None = None,

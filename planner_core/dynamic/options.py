@@ -61,8 +61,10 @@ class DynamicOptions:
     region_barrier: keep every planned frame not in contact inside an axis-aligned box within the
             IRIS region of its Bézier piece at that knot (native Crocoddyl bounds, cheap).
     collision: also put a barrier on coal distances between the robot's collision geometry and the
-            obstacles (at knots whose reference passes within `collision_activation` m); a Python
-            residual, 0.5–1.3 s per iteration on the G1 crossing, so off by default.
+            obstacles (at knots whose IK pose comes within `collision_activation` m): it covers what
+            the frames' boxes cannot (G1's thighs, ergoCub's toes), at 0.5–1 s per iteration of Python
+            residuals on the G1 crossing. Measured there: region boxes alone converge in 198
+            iterations but leave a thigh 5.7 cm inside the sill; both converge in 162, clear.
     collision_margin: distance (m) below which the barrier acts.
     armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
@@ -91,7 +93,7 @@ class DynamicOptions:
     velocity_limit_fraction: float = 0.9
     torque_limit_fraction: float = 1.0
     torque_barrier_fraction: float = 0.95
-    collision: bool = False
+    collision: bool = True
     region_barrier: bool = True
     collision_margin: float = 0.02
     collision_activation: float = 0.10

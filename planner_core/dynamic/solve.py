@@ -77,7 +77,7 @@ class _Monitor(crocoddyl.CallbackAbstract):
 
 @dataclass(frozen=True, eq=False)
 class SolveOutcome:
-    status: str          # converged | max_iterations | time_limit | cancelled
+    status: str          # converged | max_iterations | stalled | time_limit | cancelled
     xs: list
     us: list
     iterations: int
@@ -104,7 +104,9 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
         return SolveOutcome("cancelled", list(xs0), list(us0), 0, float("nan"), float("nan"), (), 0.0)
     try:
         converged = solver.solve(list(xs0), list(us0), int(options.max_iterations), False, 1e-9)
-        status = "converged" if converged else "max_iterations"
+        # Crocoddyl's solve returns False both at the iteration budget and when the regularisation
+        # reaches its maximum (no descent direction found): the latter is a stall
+        status = "converged" if converged else ("max_iterations" if solver.iter + 1 >= options.max_iterations else "stalled")
         xs, us = [x.copy() for x in solver.xs], [u.copy() for u in solver.us]
         cost, gap = float(solver.cost), float(solver.ffeas)
     except _Stop as stop:
