@@ -2,8 +2,9 @@
 
     python bench/kinematic.py [--robots g1 valkyrie ergocub talos] [--repeats 7]
 
-Cold: a fresh KinematicPlanner (IRIS, building both OCPs, solving); reach polytopes come from
-their cache, as in any session after the first. Warm: the same planner after moving one target by
+Cold: the median of 3 plans, each by a fresh KinematicPlanner on a freshly loaded scene (IRIS,
+building both OCPs, solving); reach polytopes come from their cache, as in any session after the
+first (the last cold plan's stage times are printed). Warm: the same planner after moving one target by
 5 cm (alternately ±), or after moving an extra IRIS seed by 5 cm; medians of `repeats` runs.
 Targets on the G1 knee-knocker: cold <= 1.0 s, warm <= 100 ms.
 """
@@ -42,7 +43,7 @@ def with_seed(sequence, point: np.ndarray):
     return dataclasses.replace(sequence, seeds=sequence.seeds + (SeedSpec(point=point, frames=frozenset({"LH"})),))
 
 
-def bench_robot(name: str, repeats: int, search_path: str | None) -> dict:
+def bench_robot(name: str, repeats: int, search_path: str | None, cold_runs: int = 3) -> dict:
     path = SEQUENCES / f"{name}_knee_knocker.seq.toml"
     parsed = parse_sequence(path)
     scene = load_scene(parsed.environment)
@@ -50,10 +51,13 @@ def bench_robot(name: str, repeats: int, search_path: str | None) -> dict:
     sequence = load_sequence(path, scene, robot)
     reach_polytopes(robot)  # cached on disk; loading it is not part of planning
 
-    started = time.perf_counter()
-    planner = KinematicPlanner(scene, robot)
-    plan = planner.plan(sequence)
-    cold = time.perf_counter() - started
+    cold_times = []
+    for _ in range(cold_runs):   # each from nothing: a freshly loaded scene and a new planner
+        scene = load_scene(parsed.environment)
+        started = time.perf_counter()
+        planner = KinematicPlanner(scene, robot)
+        plan = planner.plan(sequence)
+        cold_times.append(time.perf_counter() - started)
     report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
 
     segment, frame = next((j, f) for j, s in enumerate(sequence.segments) for f in ("LH", "RH") if f in s.motion)
@@ -73,7 +77,8 @@ def bench_robot(name: str, repeats: int, search_path: str | None) -> dict:
         planner.plan(moved)
         seed_times.append(time.perf_counter() - started)
     return {
-        "cold_s": round(cold, 3),
+        "cold_median_s": round(float(np.median(cold_times)), 3),
+        "cold_runs_s": [round(t, 3) for t in cold_times],
         "cold_stages_s": {k: round(v, 3) for k, v in plan.timings_s.items()},
         "solvers": dict(plan.solvers),
         "verify_passed": report.passed,

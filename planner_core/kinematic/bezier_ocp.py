@@ -98,18 +98,25 @@ def breakpoint_restrictions(a: list[PieceSpec], b: list[PieceSpec], order: int, 
         indices = [next(i for i, p in enumerate(chain) if p.t0 - 1e-12 <= mid <= p.t1 + 1e-12) for chain in (a, b)]
         both_fixed = all(chain[k].role == "fixed" for chain, k in zip((a, b), indices))
         rows = 1 if both_fixed else n1
-        blocks = []
-        for chain, k in zip((a, b), indices):
+        for chain, k, out in zip((a, b), indices, (rows_a, rows_b)):
             piece = chain[k]
             R = restriction_matrix(order, (lo - piece.t0) / (piece.t1 - piece.t0), (hi - piece.t0) / (piece.t1 - piece.t0))
-            block = sp.lil_matrix((rows, n1 * len(chain)))
-            block[:, k * n1:(k + 1) * n1] = R[:rows]
-            blocks.append(block)
-        rows_a.append(blocks[0])
-        rows_b.append(blocks[1])
+            out.append((R[:rows], k * n1))
         segment = int(np.clip(np.searchsorted(boundaries, mid) - 1, 0, len(boundaries) - 2))
         segments.extend([segment] * rows)
-    return sp.vstack(rows_a).tocsr(), sp.vstack(rows_b).tocsr(), np.array(segments)
+    return stack_blocks(rows_a, n1 * len(a)), stack_blocks(rows_b, n1 * len(b)), np.array(segments)
+
+
+def stack_blocks(blocks: list[tuple[np.ndarray, int]], width: int) -> sp.csr_matrix:
+    """Rows of dense blocks placed at column offsets, stacked: one sparse matrix (width columns)."""
+    data, rows, cols, top = [], [], [], 0
+    for block, column in blocks:
+        r, c = np.nonzero(np.ones_like(block, dtype=bool))
+        data.append(block[r, c])
+        rows.append(r + top)
+        cols.append(c + column)
+        top += block.shape[0]
+    return sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(top, width))
 
 
 def continuity_matrix(pieces: list[PieceSpec], order: int) -> sp.csr_matrix:
