@@ -101,8 +101,8 @@ class DynamicOptions:
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
     initial_guess: str = "ik"
-    max_iterations: int = 150
-    time_limit_s: float = 120.0
+    max_iterations: int = 300
+    time_limit_s: float = 600.0
     threads: int = 1
     stop_threshold: float = 1e-5
     solver: str = "boxfddp"
