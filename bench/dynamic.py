@@ -92,7 +92,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub"])
     parser.add_argument("--robot-path", default=str(ROOT.parent / "shared" / "robots"))
-    parser.add_argument("--guess", default="static", choices=["static", "ik", "best"])
+    parser.add_argument("--guess", default=DynamicOptions().initial_guess, choices=["static", "ik", "best"],
+                        help="initial guess (default: the stage's own default)")
     parser.add_argument("--synthetic", action="store_true")
     parser.add_argument("--json")
     args = parser.parse_args(argv)
