@@ -43,6 +43,14 @@ def with_seed(sequence, point: np.ndarray):
     return dataclasses.replace(sequence, seeds=sequence.seeds + (SeedSpec(point=point, frames=frozenset({"LH"})),))
 
 
+def cold_split(t) -> dict:
+    """A cold plan's time as IRIS (with region sequencing), building (CVXPY problems and their
+    canonicalisation, time distribution) and solving (inside Clarabel)."""
+    solving = t.get("polygonal_solver", 0.0) + t.get("bezier_solver", 0.0)
+    return {"iris": round(t["iris"], 3), "building": round(t["polygonal"] + t["bezier"] - solving, 3),
+            "solving": round(solving, 3)}
+
+
 def bench_robot(name: str, repeats: int, search_path: str | None, cold_runs: int = 3) -> dict:
     path = SEQUENCES / f"{name}_knee_knocker.seq.toml"
     parsed = parse_sequence(path)
@@ -80,6 +88,7 @@ def bench_robot(name: str, repeats: int, search_path: str | None, cold_runs: int
         "cold_median_s": round(float(np.median(cold_times)), 3),
         "cold_runs_s": [round(t, 3) for t in cold_times],
         "cold_stages_s": {k: round(v, 3) for k, v in plan.timings_s.items()},
+        "cold_split_s": cold_split(plan.timings_s),
         "solvers": dict(plan.solvers),
         "verify_passed": report.passed,
         "warm_target_move_median_ms": round(1e3 * float(np.median(target_times)), 1),

@@ -88,22 +88,25 @@ class KinematicPlanner:
             # first plan of this layout, or the warm re-solve with the kept time distribution did
             # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
             polygonal_started = time.perf_counter()
-            pieces, solvers["polygonal"] = self.time_distribution(sequence, layout, regions, reach)
+            pieces, solvers["polygonal"], timings["polygonal_solver"] = self.time_distribution(sequence, layout, regions, reach)
             timings["polygonal"] = time.perf_counter() - polygonal_started
             bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
             solvers["bezier"], warm = self.solve_cold(bezier, layout)
             self._compiled = (key, bezier, warm)
         done = time.perf_counter()
+        timings["bezier_solver"] = float(bezier.problem.solver_stats.solve_time or 0.0)
         timings["bezier"] = done - started - timings["iris"] - timings["polygonal"]
         timings["total"] = done - started
         return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, timings=timings,
                              solvers=solvers, scene=self.scene, robot=self.robot)
 
-    def time_distribution(self, sequence, layout: Layout, regions, reach) -> tuple[dict, str]:
-        """Solve OCP (7) and distribute each segment's time over the frames' pieces."""
+    def time_distribution(self, sequence, layout: Layout, regions, reach) -> tuple[dict, str, float]:
+        """Solve OCP (7) and distribute each segment's time over the frames' pieces; also the
+        seconds spent inside the solver."""
         polygonal = build_polygonal(layout, regions, reach, self.robot.knee_foot_length, self.options.polygonal)
         solver = self.solve(polygonal.problem, "polygonal OCP (7)", polygonal.families, polygonal.equalities, layout)
-        return distribute_time(sequence, layout, polygonal.solution(), self.options.min_piece_fraction), solver
+        pieces = distribute_time(sequence, layout, polygonal.solution(), self.options.min_piece_fraction)
+        return pieces, solver, float(polygonal.problem.solver_stats.solve_time or 0.0)
 
     def solve_cold(self, bezier: BezierProblem, layout: Layout) -> tuple[str, WarmStart]:
         """Solve a freshly built OCP (15) on all its rows; the near-active ones seed later re-solves."""

@@ -67,9 +67,11 @@ class KinematicPlan:
     """Everything the kinematic stage decided, with the numbers that prove it.
 
     `frame_regions[f]` lists the region ids grown for frame f (against obstacles inflated by its
-    clearance); every piece of f refers to one of them. `timings_s` has the stage timings
-    ("iris", "polygonal", "bezier", "total"); `solvers` says which solver produced each OCP
-    ("CLARABEL", or "SCS" when the fallback was needed).
+    clearance); every piece of f refers to one of them. `timings_s` has the stage timings (s)
+    ("iris", "polygonal", "bezier", "total") and, of the OCP stages, the part spent inside the
+    solver ("polygonal_solver", "bezier_solver"; the rest is building and canonicalising); a warm
+    re-plan has polygonal 0 and no polygonal_solver. `solvers` says which solver produced each OCP
+    ("CLARABEL", or "SCS" when the fallback was needed; "kept (same layout)" for a reused OCP (7)).
     """
 
     robot: str
