@@ -37,13 +37,24 @@ ROW_TOLERANCE = 1e-7
 MAX_ROUNDS = 4
 
 
+@dataclass(frozen=True)
+class ReducedData:
+    """The equality reduction of a standard form (A, P) and what follows from it alone."""
+
+    A: sp.csr_matrix                  # the standard form it was computed from
+    P: sp.csr_matrix
+    reduction: Reduction
+    A_in: sp.csr_matrix               # the inequality and cone rows, A[zero:] @ M
+    P_reduced: sp.csc_matrix          # upper triangle of Mᵀ P M
+
+
 @dataclass
 class WarmStart:
     """What a re-solve of one compiled problem keeps: its near-active linear rows (indices into
     the nonnegative-cone block) and, once computed, its equality reduction."""
 
     rows: np.ndarray
-    reduction: tuple | None = field(default=None, repr=False)
+    reduced: ReducedData | None = field(default=None, repr=False)
 
 
 def solve_full(problem: cp.Problem) -> tuple[str, WarmStart | None]:
@@ -72,7 +83,8 @@ def resolve(problem: cp.Problem, warm: WarmStart) -> tuple[str, WarmStart | None
     data, chain, inverse = problem.get_problem_data(cp.CLARABEL, solver_opts=dict(CLARABEL_SETTINGS))
     A, b, q, P, dims = standard_form(data)
     zero, nonneg = dims.zero, dims.nonneg
-    reduction, A_in, P_reduced = reduced_data(warm, A, P, zero)
+    reduced = reduced_data(warm, A, P, zero)
+    reduction, A_in, P_reduced = reduced.reduction, reduced.A_in, reduced.P_reduced
     b_eq, b_in = b[:zero], b[zero:]
     offset = reduction.T @ b_eq
     b_in_reduced = b_in - A[zero:] @ offset
@@ -93,20 +105,20 @@ def resolve(problem: cp.Problem, warm: WarmStart) -> tuple[str, WarmStart | None
         slack = b - A @ x
         if slack[zero:zero + nonneg].min(initial=0.0) >= -ROW_TOLERANCE:
             unpack(problem, chain, inverse, x, A, b, q, P, solution)
-            return status, WarmStart(near_active(slack, dims), warm.reduction)
+            return status, WarmStart(near_active(slack, dims), reduced)
         rows = np.union1d(rows, near_active(slack, dims))
     return "failed", None
 
 
-def reduced_data(warm: WarmStart, A: sp.csr_matrix, P: sp.csr_matrix, zero: int):
-    """The equality reduction of A (cached in `warm` while A's coefficients stay the same), the
-    reduced inequality rows A_in @ M and the reduced upper-triangular P."""
-    cached = warm.reduction
-    if cached is None or not same_matrix(cached[0], A):
+def reduced_data(warm: WarmStart, A: sp.csr_matrix, P: sp.csr_matrix, zero: int) -> ReducedData:
+    """The equality reduction of (A, P), cached in `warm` while their coefficients stay the same
+    (the Parameters of OCP (15) only move b)."""
+    cached = warm.reduced
+    if cached is None or not (same_matrix(cached.A, A) and same_matrix(cached.P, P)):
         reduction = reduce_equalities(A[:zero])
         M = reduction.M
-        warm.reduction = (A.copy(), reduction, (A[zero:] @ M).tocsr(), sp.triu(M.T @ P @ M).tocsc())
-    return warm.reduction[1:]
+        warm.reduced = ReducedData(A.copy(), P.copy(), reduction, (A[zero:] @ M).tocsr(), sp.triu(M.T @ P @ M).tocsc())
+    return warm.reduced
 
 
 def standard_form(data: dict):
@@ -117,6 +129,7 @@ def standard_form(data: dict):
 
 
 def same_matrix(a: sp.csr_matrix, b: sp.csr_matrix) -> bool:
+    a, b = sp.csr_matrix(a), sp.csr_matrix(b)
     return (a.shape == b.shape and np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
             and np.array_equal(a.data, b.data))
 
