@@ -2,6 +2,7 @@
 
     python bench/dynamic.py [--robots g1 valkyrie ergocub] [--robot-path /work/shared/robots]
                             [--guess static|ik|best] [--json out.json] [--synthetic]
+                            [--option NAME=VALUE ...]
 
 For each robot: plan_kinematic on environments/sequences/<robot>_knee_knocker.seq.toml, then
 plan_dynamic (wall time measured around it), then planner_core.verify_dynamic with the Bézier targets of
@@ -9,6 +10,9 @@ every contact frame at the end of its segment. Bars (issue "Dynamic stage"): con
 friction violation <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/s); penetration <= 1 cm;
 base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
 Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub).
+
+--option overrides one DynamicOptions field (a JSON value: --option max_iterations=60 --option
+solver='"fddp"'), for experiments; the bars are always those of the issue.
 
 --synthetic replaces the kinematic plan by planner_core.dynamic.synthetic (a backward step), to time
 the stage on a problem that does not depend on the kinematic planner.
@@ -48,11 +52,10 @@ def kinematic_plan(name: str, robot, scene, synthetic: bool, workdir: Path):
     return plan_kinematic(scene, robot, sequence)
 
 
-def run(name: str, robot_path: str | None, guess: str, synthetic: bool, workdir: Path) -> dict:
+def run(name: str, robot_path: str | None, options: DynamicOptions, synthetic: bool, workdir: Path) -> dict:
     robot = load_robot(name, search_path=robot_path)
     scene = load_scene("knee_knocker")
     kin = kinematic_plan(name, robot, scene, synthetic, workdir)
-    options = DynamicOptions(initial_guess=guess)
     started = time.perf_counter()
     plan = plan_dynamic(kin, robot, scene, options)
     wall = time.perf_counter() - started
@@ -96,13 +99,20 @@ def main(argv=None) -> int:
                         help="initial guess (default: the stage's own default)")
     parser.add_argument("--synthetic", action="store_true")
     parser.add_argument("--json")
+    parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE")
     args = parser.parse_args(argv)
     import tempfile
+
+    overrides = {"initial_guess": args.guess}
+    for item in args.option:
+        key, _, value = item.partition("=")
+        overrides[key] = json.loads(value)
+    options = DynamicOptions.from_dict({**DynamicOptions().to_dict(), **overrides})
 
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.robots:
-            results.append(run(name, args.robot_path, args.guess, args.synthetic, Path(tmp)))
+            results.append(run(name, args.robot_path, options, args.synthetic, Path(tmp)))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0 if all(all(r["bars"].values()) for r in results) else 1

@@ -171,21 +171,26 @@ def test_bad_options_name_the_field():
     assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction
 
 
-def test_distance_residual_matches_finite_differences():
-    """The coal-distance residual's hand-written Jacobian against central differences of its value."""
+def test_distance_residual_matches_coal_and_finite_differences():
+    """The compiled coal-distance residual, used as Crocoddyl uses it (inside a CostModelResidual),
+    against coal.distance called directly from Python, and its Jacobian against central differences."""
+    import coal
     import crocoddyl
     import pinocchio as pin
 
-    from planner_core.dynamic.collision import DistanceResidual, obstacle_shapes, robot_shapes
+    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
     from planner_core.dynamic.problem import model_with_soles
 
     robot = load_robot("g1")
     scene = load_scene("knee_knocker")
     model, _ = model_with_soles(robot)
     state = crocoddyl.StateMultibody(model)
+    nu = model.nv - 6
     shapes = [s for s in robot_shapes(robot) if s.name.startswith(("left_knee_link", "left_ankle_roll_link_0", "torso_link"))]
-    sill = [o for name, o in obstacle_shapes(scene) if name == "sill"][0]
-    residual = DistanceResidual(state, model.nv - 6, [(s, sill) for s in shapes])
+    obstacles = obstacle_shapes(scene)
+    sill = [i for i, (name, _) in enumerate(obstacles) if name == "sill"][0]
+    pairs = [(i, sill) for i in range(len(shapes))]
+    cost = crocoddyl.CostModelResidual(state, distance_residual(state, nu, shapes, obstacles, pairs))
     rng = np.random.default_rng(3)
     q = robot.q0.copy()
     q[7:] += rng.uniform(-0.2, 0.2, size=model.nv - 6)
@@ -194,18 +199,22 @@ def test_distance_residual_matches_finite_differences():
 
     def evaluate(xx, diff=False):
         pdata = model.createData()
-        pin.forwardKinematics(model, pdata, xx[: model.nq])
-        pin.computeJointJacobians(model, pdata, xx[: model.nq])
-        data = residual.createData(crocoddyl.DataCollectorMultibody(pdata))
-        residual.calc(data, xx, np.zeros(model.nv - 6))
+        pin.computeAllTerms(model, pdata, xx[: model.nq], xx[model.nq:])
+        data = cost.createData(crocoddyl.DataCollectorMultibody(pdata))
+        cost.calc(data, xx, np.zeros(nu))
         if diff:
-            residual.calcDiff(data, xx, np.zeros(model.nv - 6))
-            return np.array(data.r), np.atleast_2d(np.array(data.Rx))
-        return np.array(data.r)
+            cost.calcDiff(data, xx, np.zeros(nu))
+            return np.array(data.residual.r), np.atleast_2d(np.array(data.residual.Rx)), pdata
+        return np.array(data.residual.r)
 
-    r, Rx = evaluate(x, diff=True)
-    assert residual.errors == []
+    r, Rx, pdata = evaluate(x, diff=True)
     assert np.all(r > 0.0) and np.all(r < 0.6)
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    for value, shape in zip(r, shapes):
+        placement = pdata.oMi[shape.joint] * shape.placement
+        expected = coal.distance(shape.shape, coal.Transform3s(placement.rotation, placement.translation),
+                                 obstacles[sill][1], coal.Transform3s(), request, result)
+        assert abs(value - expected) < 1e-12
     eps = 1e-6
     numeric = np.zeros_like(Rx)
     for i in range(state.ndx):
@@ -213,6 +222,18 @@ def test_distance_residual_matches_finite_differences():
         dx[i] = eps
         numeric[:, i] = (evaluate(state.integrate(x, dx)) - evaluate(state.integrate(x, -dx))) / (2 * eps)
     assert np.allclose(Rx, numeric, atol=1e-5), np.abs(Rx - numeric).max()
+
+
+def test_distance_residual_rejects_bad_indices():
+    import crocoddyl
+
+    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
+
+    robot, scene = load_robot("g1"), load_scene("knee_knocker")
+    state = crocoddyl.StateMultibody(robot.model)
+    shapes, obstacles = robot_shapes(robot), obstacle_shapes(scene)
+    with pytest.raises(Exception, match="pair index out of range"):
+        distance_residual(state, robot.model.nv - 6, shapes, obstacles, [(0, len(obstacles))])
 
 
 def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():

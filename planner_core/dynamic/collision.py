@@ -6,10 +6,12 @@ whose links have no collision geometry at all (Valkyrie's model ships only two f
 convex hulls of its visual meshes instead, so the barrier covers the whole body. Obstacle side: one
 coal.Convex per scene obstacle (its vertices).
 
-`DistanceResidual` is one scalar per (robot geometry, obstacle) pair: the signed distance (m). Its
+`distance_residual` is one scalar per (robot shape, obstacle) pair: the signed distance (m). Its
 Jacobian is -n^T J_p, n the unit normal from the robot's witness point p to the obstacle and J_p the
-world-frame linear Jacobian of p moving with its joint. It is written in Python (Crocoddyl 3.2.1 here
-has no ResidualModelPairCollision), so it is only attached to knots where it can matter.
+world-frame linear Jacobian of p moving with its joint. It is compiled (`_distance.cpp`, built by
+setup.py): Crocoddyl 3.2.1's Python package has no pair-collision residual, and the same residual
+written in Python cost 51 µs per pair against 4.4 µs compiled (G1, 152 pairs; measured), 0.5-0.7 s
+per FDDP iteration of the G1 crossing. It is still only attached to knots where it can matter.
 """
 
 from __future__ import annotations
@@ -17,9 +19,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import coal
-import crocoddyl
+import crocoddyl  # noqa: F401  (loads libcrocoddyl, which _distance links against)
 import numpy as np
 import pinocchio as pin
+
+try:
+    from . import _distance
+except ImportError as error:  # an editable checkout that was never built (setup.py compiles it)
+    raise ImportError("planner_core.dynamic._distance, the compiled collision residual, is not built: "
+                      "run `pip install -e .` in the project folder (it needs a C++17 compiler)") from error
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,71 +88,15 @@ def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
 IDENTITY = coal.Transform3s()
 
 
-def signed_distance(shape, placement: pin.SE3, obstacle, request, result) -> tuple[float, np.ndarray, np.ndarray]:
-    """(distance, witness point on the robot, unit normal robot → obstacle), world frame."""
+def signed_distance(shape, placement: pin.SE3, obstacle, request, result) -> float:
+    """Signed distance (m) between a robot shape at `placement` (world) and an obstacle."""
     result.clear()
     transform = coal.Transform3s(placement.rotation, placement.translation)
-    distance = coal.distance(shape, transform, obstacle, IDENTITY, request, result)
-    p1 = np.array(result.getNearestPoint1())
-    normal = np.array(result.normal)
-    n = np.linalg.norm(normal)
-    if n < 1e-12:
-        delta = np.array(result.getNearestPoint2()) - p1
-        n = np.linalg.norm(delta)
-        normal = delta / n if n > 1e-12 else np.array([0.0, 0.0, 1.0])
-    else:
-        normal = normal / n
-    return float(distance), p1, normal
+    return float(coal.distance(shape, transform, obstacle, IDENTITY, request, result))
 
 
-class DistanceData(crocoddyl.ResidualDataAbstract):
-    def __init__(self, model, collector):
-        crocoddyl.ResidualDataAbstract.__init__(self, model, collector)
-        self.pinocchio = collector.pinocchio
-        self.points = np.zeros((model.nr, 3))
-        self.normals = np.zeros((model.nr, 3))
-
-
-class DistanceResidual(crocoddyl.ResidualModelAbstract):
-    """Signed distances (m) of `pairs` = ((RobotShape, coal obstacle), ...); see the module docstring."""
-
-    def __init__(self, state, nu: int, pairs):
-        crocoddyl.ResidualModelAbstract.__init__(self, state, len(pairs), nu, True, False, False)
-        self.pairs = tuple(pairs)
-        self.pin_model = state.pinocchio
-        self.request = coal.DistanceRequest()
-        self.result = coal.DistanceResult()
-        self.errors: list[str] = []
-
-    def calc(self, data, x, u=None):
-        try:
-            oMi = data.pinocchio.oMi
-            for i, (shape, obstacle) in enumerate(self.pairs):
-                d, p, n = signed_distance(shape.shape, oMi[shape.joint] * shape.placement, obstacle, self.request, self.result)
-                data.r[i] = d
-                data.points[i] = p
-                data.normals[i] = n
-        except Exception as error:  # an exception must not cross the C++ boundary (std::terminate)
-            self.errors.append(repr(error))
-            data.r[:] = np.nan
-
-    def calcDiff(self, data, x, u=None):
-        try:
-            nv = self.state.nv
-            pdata = data.pinocchio
-            Rx = np.zeros((self.nr, 2 * nv))
-            for i, (shape, _) in enumerate(self.pairs):
-                J = pin.getJointJacobian(self.pin_model, pdata, shape.joint, pin.LOCAL_WORLD_ALIGNED)
-                r = data.points[i] - pdata.oMi[shape.joint].translation
-                J_point = J[:3] - pin.skew(r) @ J[3:]
-                Rx[i, :nv] = -data.normals[i] @ J_point
-            if data.Rx.ndim == 1:          # eigenpy hands a one-row matrix out as a vector
-                data.Rx[:] = Rx[0]
-            else:
-                data.Rx[:, :] = Rx
-        except Exception as error:
-            self.errors.append(repr(error))
-            data.Rx[...] = np.nan
-
-    def createData(self, collector):
-        return DistanceData(self, collector)
+def distance_residual(state, nu: int, shapes, obstacles, pairs):
+    """The compiled residual (see the module docstring): signed distances (m) of `pairs`, each
+    (index into `shapes`, index into `obstacles`); `obstacles` as from obstacle_shapes."""
+    return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
+                                           [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs])

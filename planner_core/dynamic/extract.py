@@ -176,7 +176,7 @@ def min_clearance(robot, scene, model, q) -> tuple[float, str]:
         for shape in shapes:
             placement = data.oMi[shape.joint] * shape.placement
             for name, obstacle in obstacles:
-                d, _, _ = signed_distance(shape.shape, placement, obstacle, request, result)
+                d = signed_distance(shape.shape, placement, obstacle, request, result)
                 if d < best:
                     best, pair = d, f"{shape.name}/{name}"
     return float(best), pair

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from ..errors import SpecError
 from ..sequence import FEET, FRAMES, HANDS
-from .collision import DistanceResidual, obstacle_shapes, robot_shapes, signed_distance
+from .collision import distance_residual, obstacle_shapes, robot_shapes, signed_distance
 from .options import DynamicOptions
 from .region_boxes import frame_boxes
 
@@ -65,7 +65,6 @@ class DynamicProblem:
     references: dict                 # planned frame -> (len(nodes) × 3) reference positions
     planned_frame_ids: dict = field(default_factory=dict)
     collision_pairs: int = 0
-    distance_residuals: list = field(default_factory=list)
     surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
 
 
@@ -163,7 +162,6 @@ class _Builder:
         self.shapes = robot_shapes(robot) if options.collision and scene.obstacles else ()
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
         self.collision_pairs = 0
-        self.distance_residuals = []
         self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
 
     # ---------------------------------------------------------------- costs
@@ -258,8 +256,7 @@ class _Builder:
     def _collision(self, costs, pairs):
         if not pairs:
             return
-        residual = DistanceResidual(self.state, self.nu, pairs)
-        self.distance_residuals.append(residual)
+        residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, pairs)
         lb = np.full(len(pairs), self.options.collision_margin)
         ub = np.full(len(pairs), BIG)
         self._add(costs, "collision", residual, self.w.collision,
@@ -344,11 +341,10 @@ class _Builder:
         return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
                               planned_frame_ids=dict(self.robot.frame_ids), collision_pairs=self.collision_pairs,
-                              distance_residuals=self.distance_residuals,
                               surfaces=surfaces)
 
     def _collision_pairs(self, nodes, configurations) -> list[list]:
-        """Per node, the (shape, obstacle) pairs within `collision_activation` m at the given
+        """Per node, the (shape index, obstacle index) pairs within `collision_activation` m at the given
         configurations (the IK of the references), skipping a foot on a surface of that obstacle."""
         out = [[] for _ in nodes]
         if not self.shapes or configurations is None:
@@ -362,8 +358,8 @@ class _Builder:
             if node.kind != "running":
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
-            for shape in self.shapes:
-                for (name, obstacle), obs in zip(self.obstacles, self.scene.obstacles):
+            for shape_index, shape in enumerate(self.shapes):
+                for obstacle_index, ((_, obstacle), obs) in enumerate(zip(self.obstacles, self.scene.obstacles)):
                     skip = False
                     for foot in node.contacts:
                         if foot in FEET and shape.joint in foot_joints[foot]:
@@ -372,9 +368,9 @@ class _Builder:
                                 skip = True
                     if skip:
                         continue
-                    d, _, _ = signed_distance(shape.shape, data.oMi[shape.joint] * shape.placement, obstacle, request, result)
+                    d = signed_distance(shape.shape, data.oMi[shape.joint] * shape.placement, obstacle, request, result)
                     if d < self.options.collision_activation:
-                        out[index].append((shape, obstacle))
+                        out[index].append((shape_index, obstacle_index))
         return out
 
     def _chain_below(self, frame_id: int) -> set[int]:

@@ -116,9 +116,6 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
         gap = monitor.history[-1][2] if monitor.history else float("nan")
     except (RuntimeError, ValueError, ArithmeticError) as error:
         raise SolverError("dynamic", type(solver).__name__, f"crashed: {error}") from None
-    errors = [e for r in getattr(dp, "distance_residuals", ()) for e in r.errors]
-    if errors:
-        raise SolverError("dynamic", "DistanceResidual", f"collision residual failed: {errors[0]}")
     if not all(np.all(np.isfinite(x)) for x in xs) or not all(np.all(np.isfinite(u)) for u in us):
         raise SolverError("dynamic", type(solver).__name__, f"non-finite iterate ({status})")
     iterations = len(monitor.history)

@@ -1,0 +1,221 @@
+// Signed coal distances between robot shapes and fixed obstacles, as a compiled Crocoddyl residual.
+//
+// One scalar per (robot shape, obstacle) pair: the signed distance d (m), negative when they overlap.
+// The robot shape moves with its Pinocchio joint (placement jMs in the joint frame); obstacles are
+// fixed in the world. The Jacobian row is -n^T J_p: n is the unit normal from the robot's witness
+// point p towards the obstacle and J_p the world-frame linear Jacobian of p moving with its joint
+// (LOCAL_WORLD_ALIGNED joint Jacobian shifted to p). Only the q part of Rx is non-zero.
+//
+// The action models that own this residual run pinocchio::computeAllTerms before the costs, so
+// data.oMi and data.J are current when calc and calcDiff are called (as for Crocoddyl's own frame
+// residuals). Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
+// the G1 knee-knocker crossing (measured), more than the rest of the solver.
+
+#include <boost/python.hpp>
+
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/multibody.hpp>
+
+#include <coal/collision_data.h>
+#include <coal/distance.h>
+
+#include <crocoddyl/core/residual-base.hpp>
+#include <crocoddyl/multibody/data/multibody.hpp>
+#include <crocoddyl/multibody/states/multibody.hpp>
+
+#include <memory>
+#include <stdexcept>
+#include <vector>
+
+namespace bp = boost::python;
+
+namespace mcplan {
+
+typedef crocoddyl::ResidualModelAbstractTpl<double> ResidualModelAbstract;
+typedef crocoddyl::ResidualDataAbstractTpl<double> ResidualDataAbstract;
+typedef crocoddyl::DataCollectorAbstractTpl<double> DataCollectorAbstract;
+typedef crocoddyl::StateMultibodyTpl<double> StateMultibody;
+typedef Eigen::Matrix<double, 6, Eigen::Dynamic> Matrix6x;
+
+struct RobotShape {
+  pinocchio::JointIndex joint;
+  pinocchio::SE3 placement;  // shape frame in its joint frame
+  std::shared_ptr<coal::CollisionGeometry> geometry;
+};
+
+struct Pair {
+  std::size_t shape;
+  std::size_t obstacle;
+};
+
+class ResidualModelShapeDistance;
+
+struct ResidualDataShapeDistance : public ResidualDataAbstract {
+  ResidualDataShapeDistance(ResidualModelShapeDistance* model, DataCollectorAbstract* collector);
+
+  pinocchio::DataTpl<double>* pinocchio;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> points;   // witness point on the robot, world frame
+  Eigen::Matrix<double, Eigen::Dynamic, 3> normals;  // unit normal robot -> obstacle, world frame
+  Matrix6x jacobian;                                 // scratch: one joint's Jacobian
+  coal::DistanceResult result;
+};
+
+class ResidualModelShapeDistance : public ResidualModelAbstract {
+ public:
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+
+  ResidualModelShapeDistance(std::shared_ptr<StateMultibody> state, std::size_t nu,
+                             std::vector<RobotShape> shapes,
+                             std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles,
+                             std::vector<Pair> pairs)
+      : ResidualModelAbstract(state, pairs.size(), nu, true, false, false),
+        model_(state->get_pinocchio()),
+        shapes_(std::move(shapes)),
+        obstacles_(std::move(obstacles)),
+        pairs_(std::move(pairs)) {
+    for (const Pair& pair : pairs_) {
+      if (pair.shape >= shapes_.size() || pair.obstacle >= obstacles_.size()) {
+        throw std::invalid_argument("ResidualModelShapeDistance: pair index out of range");
+      }
+    }
+    for (const RobotShape& shape : shapes_) {
+      if (shape.joint >= static_cast<pinocchio::JointIndex>(model_->njoints)) {
+        throw std::invalid_argument("ResidualModelShapeDistance: joint index out of range");
+      }
+      if (!shape.geometry) throw std::invalid_argument("ResidualModelShapeDistance: empty robot geometry");
+    }
+    for (const auto& obstacle : obstacles_) {
+      if (!obstacle) throw std::invalid_argument("ResidualModelShapeDistance: empty obstacle geometry");
+    }
+  }
+
+  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
+            const Eigen::Ref<const Eigen::VectorXd>&) override {
+    ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
+    const coal::Transform3s identity;
+    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const RobotShape& shape = shapes_[pairs_[i].shape];
+      const pinocchio::SE3 oMs = d->pinocchio->oMi[shape.joint] * shape.placement;
+      const coal::Transform3s transform(oMs.rotation(), oMs.translation());
+      d->result.clear();
+      const double distance = coal::distance(shape.geometry.get(), transform, obstacles_[pairs_[i].obstacle].get(),
+                                             identity, request_, d->result);
+      const Eigen::Vector3d p1 = d->result.nearest_points[0];
+      Eigen::Vector3d normal = d->result.normal;
+      double norm = normal.norm();
+      if (norm < 1e-12) {  // no normal from coal: use the witness points, else straight up
+        normal = d->result.nearest_points[1] - p1;
+        norm = normal.norm();
+        if (norm < 1e-12) {
+          normal = Eigen::Vector3d::UnitZ();
+          norm = 1.0;
+        }
+      }
+      d->r[i] = distance;
+      d->points.row(i) = p1.transpose();
+      d->normals.row(i) = (normal / norm).transpose();
+    }
+  }
+
+  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x) override {
+    calc(data, x, unone_);
+  }
+
+  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
+                const Eigen::Ref<const Eigen::VectorXd>&) override {
+    ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
+    const Eigen::Index nv = model_->nv;
+    d->Rx.setZero();
+    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const RobotShape& shape = shapes_[pairs_[i].shape];
+      d->jacobian.setZero();
+      pinocchio::getJointJacobian(*model_, *d->pinocchio, shape.joint, pinocchio::LOCAL_WORLD_ALIGNED, d->jacobian);
+      const Eigen::Vector3d n = d->normals.row(i).transpose();
+      const Eigen::Vector3d r = d->points.row(i).transpose() - d->pinocchio->oMi[shape.joint].translation();
+      // point velocity = v_joint + w x r  =>  n . (v + w x r) = n . v + (r x n) . w
+      const Eigen::Vector3d rxn = r.cross(n);
+      d->Rx.row(i).head(nv) = -(n.transpose() * d->jacobian.topRows<3>() + rxn.transpose() * d->jacobian.bottomRows<3>());
+    }
+  }
+
+  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x) override {
+    calcDiff(data, x, unone_);
+  }
+
+  std::shared_ptr<ResidualDataAbstract> createData(DataCollectorAbstract* const collector) override {
+    return std::allocate_shared<ResidualDataShapeDistance>(Eigen::aligned_allocator<ResidualDataShapeDistance>(), this,
+                                                           collector);
+  }
+
+  void print(std::ostream& os) const override {
+    os << "ResidualModelShapeDistance {pairs=" << pairs_.size() << "}";
+  }
+
+  std::size_t pair_count() const { return pairs_.size(); }
+
+ private:
+  std::shared_ptr<pinocchio::ModelTpl<double>> model_;
+  std::vector<RobotShape> shapes_;
+  std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles_;
+  std::vector<Pair> pairs_;
+  coal::DistanceRequest request_;
+};
+
+ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance* model,
+                                                     DataCollectorAbstract* collector)
+    : ResidualDataAbstract(model, collector),
+      points(model->get_nr(), 3),
+      normals(model->get_nr(), 3),
+      jacobian(6, model->get_state()->get_nv()) {
+  auto* multibody = dynamic_cast<crocoddyl::DataCollectorMultibodyTpl<double>*>(shared);
+  if (multibody == nullptr) {
+    throw std::invalid_argument("ResidualModelShapeDistance: the shared data must be a DataCollectorMultibody");
+  }
+  pinocchio = multibody->pinocchio;
+  points.setZero();
+  normals.setZero();
+  jacobian.setZero();
+}
+
+// Python: ShapeDistanceResidual(state, nu, shapes, obstacles, pairs) with
+//   shapes    = [(joint index, pinocchio.SE3 placement in the joint frame, coal geometry), ...]
+//   obstacles = [coal geometry in world coordinates, ...]
+//   pairs     = [(shape index, obstacle index), ...]
+std::shared_ptr<ResidualModelShapeDistance> make_residual(std::shared_ptr<StateMultibody> state, std::size_t nu,
+                                                          bp::object shapes, bp::object obstacles, bp::object pairs) {
+  std::vector<RobotShape> robot_shapes;
+  for (bp::ssize_t i = 0; i < bp::len(shapes); ++i) {
+    bp::object item = shapes[i];
+    RobotShape shape;
+    shape.joint = bp::extract<pinocchio::JointIndex>(item[0]);
+    shape.placement = bp::extract<pinocchio::SE3>(item[1]);
+    shape.geometry = bp::extract<std::shared_ptr<coal::CollisionGeometry>>(item[2]);
+    robot_shapes.push_back(shape);
+  }
+  std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacle_geometries;
+  for (bp::ssize_t i = 0; i < bp::len(obstacles); ++i) {
+    obstacle_geometries.push_back(bp::extract<std::shared_ptr<coal::CollisionGeometry>>(obstacles[i]));
+  }
+  std::vector<Pair> index_pairs;
+  for (bp::ssize_t i = 0; i < bp::len(pairs); ++i) {
+    bp::object item = pairs[i];
+    index_pairs.push_back(Pair{bp::extract<std::size_t>(item[0]), bp::extract<std::size_t>(item[1])});
+  }
+  return std::make_shared<ResidualModelShapeDistance>(state, nu, std::move(robot_shapes), std::move(obstacle_geometries),
+                                                      std::move(index_pairs));
+}
+
+}  // namespace mcplan
+
+BOOST_PYTHON_MODULE(_distance) {
+  bp::import("pinocchio");
+  bp::import("coal");
+  bp::import("crocoddyl");
+  bp::register_ptr_to_python<std::shared_ptr<mcplan::ResidualModelShapeDistance>>();
+  bp::class_<mcplan::ResidualModelShapeDistance, bp::bases<mcplan::ResidualModelAbstract>, boost::noncopyable>(
+      "ShapeDistanceResidual",
+      "Signed coal distances (m) between robot shapes and fixed obstacles, one per pair (compiled).", bp::no_init)
+      .def("__init__", bp::make_constructor(&mcplan::make_residual, bp::default_call_policies(),
+                                            bp::args("state", "nu", "shapes", "obstacles", "pairs")))
+      .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count);
+}
