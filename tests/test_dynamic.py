@@ -161,6 +161,19 @@ def test_time_limit(setup):
     assert plan.status == "time_limit" and plan.report.iterations == 1
 
 
+def test_relative_stop_ends_at_a_feasible_iterate(setup, solved):
+    """With the relative test off, FDDP runs to its absolute threshold; with it on (the default) it
+    stops earlier, at a feasible iterate whose cost is within 1 % of the longer solve's."""
+    robot, scene, kin = setup
+    plan, history = solved
+    strict = plan_dynamic(kin, robot, scene, replace(OPTIONS, relative_stop=0.0))
+    assert plan.report.iterations < strict.report.iterations          # 33 against 48 here
+    assert history[-1][2] <= 1e-9
+    assert plan.report.cost <= 1.01 * strict.report.cost
+    with pytest.raises(SpecError, match="relative_stop"):
+        DynamicOptions(relative_stop=-1.0)
+
+
 def test_bad_options_name_the_field():
     with pytest.raises(SpecError, match="initial_guess"):
         DynamicOptions(initial_guess="zero")

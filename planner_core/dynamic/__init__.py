@@ -23,7 +23,7 @@ import numpy as np
 from .extract import contact_spans, knots_from_solution, measure
 from .initial import ik_configurations, ik_guess, static_guess
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
-from .problem import build_problem
+from .problem import ProblemBuilder
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
 from .solve import Progress, is_cancelled, run_solver, set_openmp_threads
 
@@ -41,11 +41,9 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     started = time.perf_counter()
     deadline = started + options.time_limit_s
     need_ik = options.initial_guess in ("ik", "best") or (options.collision and bool(scene.obstacles))
-    configurations = None
-    if need_ik:
-        bare = build_problem(kin_plan, robot, scene, options)
-        configurations = ik_configurations(bare, robot)
-    dp = build_problem(kin_plan, robot, scene, options, collision_configurations=configurations)
+    builder = ProblemBuilder(kin_plan, robot, scene, options)
+    configurations = ik_configurations(builder, robot) if need_ik else None
+    dp = builder.build(collision_configurations=configurations)
     build_seconds = time.perf_counter() - started
     guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)
     outcomes = {}

@@ -11,10 +11,13 @@
 // residuals). Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
 // the G1 knee-knocker crossing (measured), more than the rest of the solver.
 
-#include <boost/python.hpp>
-
+// Pinocchio first: its joint variant needs a larger Boost.MPL list size than Boost.Python's default.
+#include <pinocchio/container/boost-container-limits.hpp>  // (from pinocchio/deprecated)
+#include <pinocchio/fwd.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/multibody.hpp>
+
+#include <boost/python.hpp>
 
 #include <coal/collision_data.h>
 #include <coal/distance.h>
@@ -92,14 +95,8 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
             const Eigen::Ref<const Eigen::VectorXd>&) override {
     ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
-    const coal::Transform3s identity;
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
-      const RobotShape& shape = shapes_[pairs_[i].shape];
-      const pinocchio::SE3 oMs = d->pinocchio->oMi[shape.joint] * shape.placement;
-      const coal::Transform3s transform(oMs.rotation(), oMs.translation());
-      d->result.clear();
-      const double distance = coal::distance(shape.geometry.get(), transform, obstacles_[pairs_[i].obstacle].get(),
-                                             identity, request_, d->result);
+      d->r[i] = pair_distance(i, d->pinocchio->oMi, d->result);
       const Eigen::Vector3d p1 = d->result.nearest_points[0];
       Eigen::Vector3d normal = d->result.normal;
       double norm = normal.norm();
@@ -111,10 +108,17 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
           norm = 1.0;
         }
       }
-      d->r[i] = distance;
       d->points.row(i) = p1.transpose();
       d->normals.row(i) = (normal / norm).transpose();
     }
+  }
+
+  /// Every pair's signed distance (m) at the joint placements of `data` (for choosing pairs).
+  bp::list distances(const pinocchio::DataTpl<double>& data) const {
+    bp::list out;
+    coal::DistanceResult result;
+    for (std::size_t i = 0; i < pairs_.size(); ++i) out.append(pair_distance(i, data.oMi, result));
+    return out;
   }
 
   void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x) override {
@@ -154,11 +158,22 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   std::size_t pair_count() const { return pairs_.size(); }
 
  private:
+  template <typename Placements>
+  double pair_distance(std::size_t i, const Placements& oMi, coal::DistanceResult& result) const {
+    const RobotShape& shape = shapes_[pairs_[i].shape];
+    const pinocchio::SE3 oMs = oMi[shape.joint] * shape.placement;
+    const coal::Transform3s transform(oMs.rotation(), oMs.translation());
+    result.clear();
+    return coal::distance(shape.geometry.get(), transform, obstacles_[pairs_[i].obstacle].get(), identity_, request_,
+                          result);
+  }
+
   std::shared_ptr<pinocchio::ModelTpl<double>> model_;
   std::vector<RobotShape> shapes_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles_;
   std::vector<Pair> pairs_;
   coal::DistanceRequest request_;
+  coal::Transform3s identity_;
 };
 
 ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance* model,
@@ -217,5 +232,7 @@ BOOST_PYTHON_MODULE(_distance) {
       "Signed coal distances (m) between robot shapes and fixed obstacles, one per pair (compiled).", bp::no_init)
       .def("__init__", bp::make_constructor(&mcplan::make_residual, bp::default_call_policies(),
                                             bp::args("state", "nu", "shapes", "obstacles", "pairs")))
-      .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count);
+      .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count)
+      .def("distances", &mcplan::ResidualModelShapeDistance::distances, bp::args("self", "data"),
+           "Signed distance (m) of every pair at the joint placements of a pinocchio.Data (after forwardKinematics).");
 }

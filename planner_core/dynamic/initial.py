@@ -16,7 +16,8 @@ import pinocchio as pin
 from ..ik import FrameFollower
 
 def ik_configurations(dp, robot) -> np.ndarray:
-    """One configuration per node (len(nodes) × nq) following the references (planner_core.ik)."""
+    """One configuration per node (len(nodes) × nq) following the references (planner_core.ik);
+    `dp` is a DynamicProblem or a ProblemBuilder (nodes, model, x0, references)."""
     follower = FrameFollower(robot, dp.model, dp.x0[:dp.model.nq])
     return follower.follow(dp.x0[:dp.model.nq], dp.references, [node.contacts for node in dp.nodes])
 

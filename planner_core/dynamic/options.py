@@ -78,7 +78,11 @@ class DynamicOptions:
             converged first, then lower cost).
     max_iterations, time_limit_s: solver budget; the time limit is checked after every iteration.
     threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
-    stop_threshold: FDDP stopping criterion (th_stop).
+    stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
+    relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
+            expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
+            the absolute 1e-5 went on from iteration ~100 to 168, lowering the cost by 0.5 % and
+            changing no check of the verification (measured), at 0.5 s per iteration.
     solver: "boxfddp" (torque bounds as control box) or "fddp".
     """
 
@@ -105,6 +109,7 @@ class DynamicOptions:
     time_limit_s: float = 600.0
     threads: int = 1
     stop_threshold: float = 1e-5
+    relative_stop: float = 1e-3
     solver: str = "boxfddp"
     weights: DynamicWeights = field(default_factory=DynamicWeights)
 
@@ -117,6 +122,8 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "dt", "must be positive")
         if self.knots is not None and any(int(k) < 2 for k in self.knots):
             raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
+        if self.relative_stop < 0.0:
+            raise SpecError("DynamicOptions", "relative_stop", "must be non-negative (0 turns it off)")
         if self.threads < 1:
             raise SpecError("DynamicOptions", "threads", "must be at least 1")
         object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from ..errors import SpecError
 from ..sequence import FEET, FRAMES, HANDS
-from .collision import distance_residual, obstacle_shapes, robot_shapes, signed_distance
+from .collision import distance_residual, obstacle_shapes, robot_shapes
 from .options import DynamicOptions
 from .region_boxes import frame_boxes
 
@@ -140,7 +140,11 @@ def surface_rotation(normal: np.ndarray, yaw: float = 0.0) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-class _Builder:
+class ProblemBuilder:
+    """Builds the shooting problem in two steps: the constructor lays out the nodes, the model with
+    sole frames, x0 and every frame's reference per node (cheap: what the IK guess needs), and
+    `build` creates the Crocoddyl models (with collision pairs chosen at given configurations)."""
+
     def __init__(self, kin_plan, robot, scene, options: DynamicOptions):
         self.kin, self.robot, self.scene, self.options = kin_plan, robot, scene, options
         self.w = options.weights
@@ -163,6 +167,9 @@ class _Builder:
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
         self.collision_pairs = 0
         self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
+        self.nodes = build_nodes(kin_plan, options)
+        times = np.array([n.t for n in self.nodes])
+        self.references = {f: kin_plan.trajectories[f].position(times) for f in FRAMES}
 
     # ---------------------------------------------------------------- costs
     def _add(self, costs, name, residual, weight, activation=None):
@@ -289,9 +296,8 @@ class _Builder:
 
     # ---------------------------------------------------------------- nodes
     def build(self, collision_configurations=None) -> DynamicProblem:
-        nodes = build_nodes(self.kin, self.options)
+        nodes = self.nodes
         times = np.array([n.t for n in nodes])
-        self.references = {f: self.kin.trajectories[f].position(times) for f in FRAMES}
         boxes = {f: frame_boxes(self.kin, f, times) for f in FRAMES} if self.options.region_barrier and self.scene.obstacles else {}
         self.boxes = {f: box for f, box in boxes.items() if box is not None}
         pairs_per_node = self._collision_pairs(nodes, collision_configurations)
@@ -349,28 +355,24 @@ class _Builder:
         out = [[] for _ in nodes]
         if not self.shapes or configurations is None:
             return out
-        import coal
-
-        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        everything = [(i, j) for i in range(len(self.shapes)) for j in range(len(self.obstacles))]
+        probe = distance_residual(self.state, self.nu, self.shapes, self.obstacles, everything)
+        shape_of = np.array([i for i, _ in everything])
+        obstacle_of = np.array([j for _, j in everything])
+        foot_shapes = {f: np.array([s.joint in self._chain_below(self.robot.frame_ids[f]) for s in self.shapes]) for f in FEET}
         data = self.model.createData()
-        foot_joints = {f: self._chain_below(self.robot.frame_ids[f]) for f in FEET}
         for index, node in enumerate(nodes):
             if node.kind != "running":
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
-            for shape_index, shape in enumerate(self.shapes):
-                for obstacle_index, ((_, obstacle), obs) in enumerate(zip(self.obstacles, self.scene.obstacles)):
-                    skip = False
-                    for foot in node.contacts:
-                        if foot in FEET and shape.joint in foot_joints[foot]:
-                            surface = self.kin.planned.contacts[node.segment][foot]
-                            if np.max(obs.vertices @ surface.normal) >= float(surface.point @ surface.normal) - 1e-3:
-                                skip = True
-                    if skip:
-                        continue
-                    d = signed_distance(shape.shape, data.oMi[shape.joint] * shape.placement, obstacle, request, result)
-                    if d < self.options.collision_activation:
-                        out[index].append((shape_index, obstacle_index))
+            near = np.asarray(probe.distances(data)) < self.options.collision_activation
+            for foot in node.contacts:
+                if foot in FEET:   # a sole resting on an obstacle's top is the contact, not a collision
+                    surface = self.kin.planned.contacts[node.segment][foot]
+                    supports = np.array([np.max(obs.vertices @ surface.normal) >= float(surface.point @ surface.normal) - 1e-3
+                                         for obs in self.scene.obstacles])
+                    near &= ~(foot_shapes[foot][shape_of] & supports[obstacle_of])
+            out[index] = [everything[k] for k in np.flatnonzero(near)]
         return out
 
     def _chain_below(self, frame_id: int) -> set[int]:
@@ -390,4 +392,4 @@ class _Builder:
 def build_problem(kin_plan, robot, scene, options: DynamicOptions, collision_configurations=None) -> DynamicProblem:
     """The shooting problem (see the module docstring); `collision_configurations` (one q per node)
     choose which collision pairs get a barrier at which knot."""
-    return _Builder(kin_plan, robot, scene, options).build(collision_configurations)
+    return ProblemBuilder(kin_plan, robot, scene, options).build(collision_configurations)

@@ -1,10 +1,12 @@
-"""Running the solver: progress per iteration, cooperative cancellation, a time limit.
+"""Running the solver: progress per iteration, cooperative cancellation, a time limit, a relative
+stopping test.
 
 Crocoddyl calls `_Monitor` (a CallbackAbstract) once per iteration. It reports (iteration, cost,
-feasibility gap) to `progress`, and when `cancel()` (or `cancel.is_set()`) turns true, or the time
-limit has passed, it raises `_Stop` out of the solver. The solver's last accepted iterate (xs, us) is
-kept, and the stage returns it with status "cancelled" or "time_limit": a cancelled solve is a normal
-result (the workbench can show how far it got), not an error. Anything else thrown by Crocoddyl, and
+feasibility gap) to `progress`, and when `cancel()` (or `cancel.is_set()`) turns true, the time limit
+has passed, or the iterate is feasible with an expected improvement below `relative_stop` × cost, it
+raises `_Stop` out of the solver. The solver's last accepted iterate (xs, us) is kept, and the stage
+returns it with status "cancelled", "time_limit" or "converged": a cancelled solve is a normal result
+(the workbench can show how far it got), not an error. Anything else thrown by Crocoddyl, and
 a non-finite iterate, becomes a SolverError.
 """
 
@@ -19,6 +21,9 @@ import crocoddyl
 import numpy as np
 
 from ..errors import SolverError
+
+#: Feasibility gap (Crocoddyl's ffeas) below which an iterate counts as dynamically feasible.
+FEASIBLE_GAP = 1e-9
 
 #: progress(iteration, cost, gap): called after every iteration.
 Progress = Callable[[int, float, float], None]
@@ -57,9 +62,10 @@ def is_cancelled(cancel) -> bool:
 
 
 class _Monitor(crocoddyl.CallbackAbstract):
-    def __init__(self, progress: Progress | None, cancel, deadline: float, offset: int = 0):
+    def __init__(self, progress: Progress | None, cancel, deadline: float, offset: int = 0, relative_stop: float = 0.0):
         crocoddyl.CallbackAbstract.__init__(self)
         self.progress, self.cancel, self.deadline, self.offset = progress, cancel, deadline, offset
+        self.relative_stop = relative_stop
         self.history: list[tuple[int, float, float]] = []
         self.snapshot = None
 
@@ -71,6 +77,8 @@ class _Monitor(crocoddyl.CallbackAbstract):
             self.progress(*entry)
         if is_cancelled(self.cancel):
             raise _Stop("cancelled")
+        if entry[2] <= FEASIBLE_GAP and float(solver.stop) < self.relative_stop * abs(entry[1]):
+            raise _Stop("converged")
         if time.perf_counter() > self.deadline:
             raise _Stop("time_limit")
 
@@ -97,7 +105,7 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
     solver.th_stop = options.stop_threshold
-    monitor = _Monitor(progress, cancel, deadline, offset)
+    monitor = _Monitor(progress, cancel, deadline, offset, options.relative_stop)
     solver.setCallbacks([monitor])
     status = None
     if is_cancelled(cancel):
