@@ -73,7 +73,8 @@ def run(name: str, robot_path: str | None, options: DynamicOptions, synthetic: b
         ("ends past sill", check("ends_past_obstacles").passed, ""),
         ("ends on both feet", check("ends_on_both_feet").passed, ""),
         ("targets <= 3 cm", check("contact_targets").passed if targets else True,
-         f"max {100 * check('contact_targets').value:.2f} cm" if targets else "no contact targets"),
+         f"max {100 * check('contact_targets').value:.2f} cm ({check('contact_targets').detail.split('worst ')[-1]})"
+         if targets else "no contact targets"),
         ("RNEA (independent)", check("rnea_torque").passed and check("rnea_base").passed,
          f"{check('rnea_torque').value:.1e} N·m, base {check('rnea_base').value:.1e}"),
         ("CoP in sole", check("centre_of_pressure").passed, f"{1000 * check('centre_of_pressure').value:.2f} mm"),

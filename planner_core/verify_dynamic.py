@@ -196,12 +196,15 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
         Check("ends_on_both_feet", both, float(both), 1.0, "both feet in contact and loaded at the end"),
     ]
     if targets:
-        worst = 0.0
+        worst, where = 0.0, ""
         for (time, frame), point in targets.items():
             k = int(np.argmin(np.abs(t - time)))
             pin.framesForwardKinematics(model, data, q[k])
-            worst = max(worst, float(np.linalg.norm(data.oMf[robot.frame_ids[frame]].translation - np.asarray(point))))
-        checks.append(Check("contact_targets", worst <= target_tolerance, worst, target_tolerance, "m from the Bézier target at the segment end"))
+            error = float(np.linalg.norm(data.oMf[robot.frame_ids[frame]].translation - np.asarray(point)))
+            if error >= worst:
+                worst, where = error, f"{frame} at t={time:.2f} s"
+        checks.append(Check("contact_targets", worst <= target_tolerance, worst, target_tolerance,
+                            f"m from the Bézier target at the segment end, worst {where}"))
     return Report(tuple(checks))
 
 

@@ -174,6 +174,31 @@ def test_relative_stop_ends_at_a_feasible_iterate(setup, solved):
         DynamicOptions(relative_stop=-1.0)
 
 
+def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
+    """Started with no collision pairs at all, the refinement re-chooses them at the solution and
+    continues: the final problem has a barrier on every pair within the activation distance there."""
+    from planner_core.dynamic import solve_with_pair_refinement
+    from planner_core.dynamic.initial import ik_configurations, ik_guess
+    from planner_core.dynamic.problem import ProblemBuilder
+    from planner_core.dynamic.solve import run_solver
+
+    robot, scene, kin = setup
+    options = replace(OPTIONS, collision_rounds=1, collision_margin=0.1)   # every near pair counts as violated
+    builder = ProblemBuilder(kin, robot, scene, options)
+    configurations = ik_configurations(builder, robot)
+    dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
+    xs0, us0 = ik_guess(dp, robot, configurations)
+    final, outcome = solve_with_pair_refinement(builder, dp, xs0, us0, options, None, None, float("inf"), 0)
+    first = run_solver(dp, xs0, us0, options)        # the refinement's first solve, deterministic
+    expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
+    assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0
+    assert all(set(e) <= set(f) for e, f in zip(expected, final.pairs_per_node))
+    assert final.collision_pairs == sum(map(len, final.pairs_per_node))
+    assert outcome.iterations == len(outcome.history) > first.iterations
+    assert outcome.iterations <= options.max_iterations
+    assert np.all([np.all(np.isfinite(x)) for x in outcome.xs])
+
+
 def test_bad_options_name_the_field():
     with pytest.raises(SpecError, match="initial_guess"):
         DynamicOptions(initial_guess="zero")

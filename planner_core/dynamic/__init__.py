@@ -16,6 +16,7 @@ SpecError; a crashing solver or a non-finite iterate raises SolverError.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from types import MappingProxyType
 
 import numpy as np
@@ -25,12 +26,42 @@ from .initial import ik_configurations, ik_guess, static_guess
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .problem import ProblemBuilder
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
-from .solve import Progress, is_cancelled, run_solver, set_openmp_threads
+from .solve import Progress, SolveOutcome, is_cancelled, run_solver, set_openmp_threads
 
 __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "ContactSpan",
            "FrameTracking", "DEFAULT_FRICTION"]
 
 _RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "cancelled": 4}
+
+
+def solve_with_pair_refinement(builder: ProblemBuilder, dp, xs0, us0, options: DynamicOptions, progress, cancel,
+                               deadline: float, offset: int):
+    """Solve `dp`; then, up to options.collision_rounds times: if the solution brings a pair that has
+    no barrier within collision_margin (the pairs were chosen at the guess's configurations, which can
+    be far from where the links went), add every pair within collision_activation of the solution,
+    rebuild, and continue from the solution within the same iteration budget and deadline. Returns
+    the last problem and the combined outcome."""
+    outcome = run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
+    for _ in range(options.collision_rounds):
+        remaining = options.max_iterations - outcome.iterations
+        if outcome.status in ("cancelled", "time_limit") or remaining < 1:
+            break
+        configurations = [x[: dp.model.nq] for x in outcome.xs]
+        violated = builder.pairs_at(configurations, within=options.collision_margin)
+        if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
+            break
+        merged = [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
+        dp = builder.build(pairs_per_node=merged)
+        more = run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress, cancel,
+                          deadline, offset + outcome.iterations)
+        outcome = SolveOutcome(more.status, more.xs, more.us, outcome.iterations + more.iterations, more.cost, more.gap,
+                               outcome.history + more.history, outcome.seconds + more.seconds)
+    return dp, outcome
+
+
+def _solvers(options: DynamicOptions) -> tuple[str, ...]:
+    """The solvers to try, in order: "auto" is BoxFDDP, then FDDP (torque barrier) if BoxFDDP stalls."""
+    return ("boxfddp", "fddp") if options.solver == "auto" else (options.solver,)
 
 
 def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, progress: Progress | None = None,
@@ -41,32 +72,37 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     started = time.perf_counter()
     deadline = started + options.time_limit_s
     need_ik = options.initial_guess in ("ik", "best") or (options.collision and bool(scene.obstacles))
-    builder = ProblemBuilder(kin_plan, robot, scene, options)
-    configurations = ik_configurations(builder, robot) if need_ik else None
-    dp = builder.build(collision_configurations=configurations)
+    builders = {solver: ProblemBuilder(kin_plan, robot, scene, replace(options, solver=solver))
+                for solver in _solvers(options)}
+    configurations = ik_configurations(next(iter(builders.values())), robot) if need_ik else None
+    first = {solver: builder.build(collision_configurations=configurations) for solver, builder in builders.items()}
     build_seconds = time.perf_counter() - started
     guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)
-    outcomes = {}
+    outcomes, problems = {}, {}
     offset = 0
     for guess in guesses:
-        if is_cancelled(cancel) and outcomes:
-            break
-        xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
-        outcome = run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
-        outcomes[guess] = outcome
-        offset += outcome.iterations
-        if outcome.status == "cancelled":
-            break
-    chosen = min(outcomes, key=lambda g: (_RANK[outcomes[g].status], outcomes[g].cost if np.isfinite(outcomes[g].cost) else np.inf))
-    best = outcomes[chosen]
+        for solver, builder in builders.items():
+            if is_cancelled(cancel) and outcomes:
+                break
+            dp = first[solver]
+            xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
+            key = (guess, solver)
+            problems[key], outcomes[key] = solve_with_pair_refinement(builder, dp, xs0, us0, builder.options, progress,
+                                                                      cancel, deadline, offset)
+            offset += outcomes[key].iterations
+            if outcomes[key].status != "stalled":   # "auto": FDDP only where BoxFDDP stalled
+                break
+    chosen = min(outcomes, key=lambda k: (_RANK[outcomes[k].status], outcomes[k].cost if np.isfinite(outcomes[k].cost) else np.inf))
+    best, dp = outcomes[chosen], problems[chosen]
     _, t, q, v, tau, forces, jumps = knots_from_solution(dp, best.xs, best.us)
     spans = contact_spans(kin_plan, options)
     numbers = measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, spans)
     report = DynamicReport(
         status=best.status, converged=best.status == "converged", iterations=best.iterations, cost=best.cost,
-        gap=best.gap, initial_guess=chosen,
-        guesses=MappingProxyType({g: MappingProxyType({"status": o.status, "iterations": o.iterations, "cost": o.cost,
-                                                        "seconds": o.seconds}) for g, o in outcomes.items()}),
+        gap=best.gap, initial_guess=chosen[0], solver=chosen[1],
+        guesses=MappingProxyType({f"{g}/{solver}": MappingProxyType({"status": o.status, "iterations": o.iterations,
+                                                                     "cost": o.cost, "seconds": o.seconds})
+                                  for (g, solver), o in outcomes.items()}),
         solve_seconds=float(sum(o.seconds for o in outcomes.values())), build_seconds=build_seconds, knots=len(t),
         collision_pairs=dp.collision_pairs, **numbers,
     )

@@ -62,10 +62,15 @@ class DynamicOptions:
             IRIS region of its Bézier piece at that knot (native Crocoddyl bounds, cheap).
     collision: also put a barrier on coal distances between the robot's collision geometry and the
             obstacles (at knots whose IK pose comes within `collision_activation` m): it covers what
-            the frames' boxes cannot (G1's thighs, ergoCub's toes), at 0.5–1 s per iteration of Python
-            residuals on the G1 crossing. Measured there: region boxes alone converge in 198
-            iterations but leave a thigh 5.7 cm inside the sill; both converge in 162, clear.
+            the frames' boxes cannot (G1's thighs, ergoCub's toes). The residual is compiled (4.4 µs per
+            pair). Measured on the G1 crossing: region boxes alone converge in 198 iterations but leave
+            a thigh 5.7 cm inside the sill; with both it converges clear of the sill.
     collision_margin: distance (m) below which the barrier acts.
+    collision_activation: pairs within this distance (m) at a knot's configuration get a barrier there.
+    collision_rounds: after a solve, re-choose the pairs at the solution and, if that adds any,
+            continue from it (at most this many times, within the same budget). The first pairs come
+            from the IK guess, which can be far from where the links go: on Valkyrie an elbow ended
+            18 cm inside a jamb that no barrier covered (measured).
     armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
             Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
@@ -83,7 +88,11 @@ class DynamicOptions:
             expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
             the absolute 1e-5 went on from iteration ~100 to 168, lowering the cost by 0.5 % and
             changing no check of the verification (measured), at 0.5 s per iteration.
-    solver: "boxfddp" (torque bounds as control box) or "fddp".
+    solver: "boxfddp" (torque bounds as control box), "fddp" (torque limits as a barrier at
+            torque_barrier_fraction of them), or "auto" (the default): BoxFDDP, then FDDP from the
+            same guess when BoxFDDP stalls. Measured on the knee-knocker: BoxFDDP passes every
+            physical check on G1 in 102 iterations (FDDP: 159, friction 1.4e-3); on Valkyrie BoxFDDP
+            stalls after 89 (the guess's torques lie far outside the box) where FDDP converges.
     """
 
     knots: tuple[int, ...] | None = None
@@ -101,6 +110,7 @@ class DynamicOptions:
     region_barrier: bool = True
     collision_margin: float = 0.02
     collision_activation: float = 0.10
+    collision_rounds: int = 2
     contact_damping: float = 30.0
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
@@ -110,18 +120,20 @@ class DynamicOptions:
     threads: int = 1
     stop_threshold: float = 1e-5
     relative_stop: float = 1e-3
-    solver: str = "boxfddp"
+    solver: str = "auto"
     weights: DynamicWeights = field(default_factory=DynamicWeights)
 
     def __post_init__(self):
         if self.initial_guess not in ("static", "ik", "best"):
             raise SpecError("DynamicOptions", "initial_guess", f"expected static, ik or best, got {self.initial_guess!r}")
-        if self.solver not in ("boxfddp", "fddp"):
-            raise SpecError("DynamicOptions", "solver", f"expected boxfddp or fddp, got {self.solver!r}")
+        if self.solver not in ("auto", "boxfddp", "fddp"):
+            raise SpecError("DynamicOptions", "solver", f"expected auto, boxfddp or fddp, got {self.solver!r}")
         if self.dt <= 0.0:
             raise SpecError("DynamicOptions", "dt", "must be positive")
         if self.knots is not None and any(int(k) < 2 for k in self.knots):
             raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
+        if self.collision_rounds < 0:
+            raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
         if self.relative_stop < 0.0:
             raise SpecError("DynamicOptions", "relative_stop", "must be non-negative (0 turns it off)")
         if self.threads < 1:

@@ -23,7 +23,7 @@ zero velocity.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import crocoddyl
 import numpy as np
@@ -66,6 +66,8 @@ class DynamicProblem:
     planned_frame_ids: dict = field(default_factory=dict)
     collision_pairs: int = 0
     surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
+    pairs_per_node: tuple = ()                       # per node, the (shape, obstacle) index pairs with a barrier
+    solver: str = "boxfddp"                          # the solver the problem is built for (box or torque barrier)
 
 
 def knots_per_segment(kin_plan, options: DynamicOptions) -> tuple[int, ...]:
@@ -146,6 +148,8 @@ class ProblemBuilder:
     `build` creates the Crocoddyl models (with collision pairs chosen at given configurations)."""
 
     def __init__(self, kin_plan, robot, scene, options: DynamicOptions):
+        if options.solver == "auto":   # plan_dynamic builds one problem per solver; alone, "auto" starts with BoxFDDP
+            options = replace(options, solver="boxfddp")
         self.kin, self.robot, self.scene, self.options = kin_plan, robot, scene, options
         self.w = options.weights
         self.model, self.contact_ids = model_with_soles(robot, options.armature)
@@ -295,12 +299,15 @@ class ProblemBuilder:
         return impulses
 
     # ---------------------------------------------------------------- nodes
-    def build(self, collision_configurations=None) -> DynamicProblem:
+    def build(self, collision_configurations=None, pairs_per_node=None) -> DynamicProblem:
+        """The problem, with collision pairs chosen at `collision_configurations` (one q per node) or
+        given per node as `pairs_per_node` (lists of (shape index, obstacle index))."""
         nodes = self.nodes
         times = np.array([n.t for n in nodes])
         boxes = {f: frame_boxes(self.kin, f, times) for f in FRAMES} if self.options.region_barrier and self.scene.obstacles else {}
         self.boxes = {f: box for f, box in boxes.items() if box is not None}
-        pairs_per_node = self._collision_pairs(nodes, collision_configurations)
+        if pairs_per_node is None:
+            pairs_per_node = self.pairs_at(collision_configurations)
         running, terminal = [], None
         for index, node in enumerate(nodes):
             self._index = index
@@ -347,11 +354,14 @@ class ProblemBuilder:
         return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
                               planned_frame_ids=dict(self.robot.frame_ids), collision_pairs=self.collision_pairs,
-                              surfaces=surfaces)
+                              surfaces=surfaces, pairs_per_node=tuple(tuple(p) for p in pairs_per_node),
+                              solver=self.options.solver)
 
-    def _collision_pairs(self, nodes, configurations) -> list[list]:
-        """Per node, the (shape index, obstacle index) pairs within `collision_activation` m at the given
-        configurations (the IK of the references), skipping a foot on a surface of that obstacle."""
+    def pairs_at(self, configurations, within: float | None = None) -> list[list]:
+        """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:
+        collision_activation) at the given configurations, skipping a foot on a surface of that obstacle."""
+        within = self.options.collision_activation if within is None else within
+        nodes = self.nodes
         out = [[] for _ in nodes]
         if not self.shapes or configurations is None:
             return out
@@ -365,7 +375,7 @@ class ProblemBuilder:
             if node.kind != "running":
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
-            near = np.asarray(probe.distances(data)) < self.options.collision_activation
+            near = np.asarray(probe.distances(data)) < within
             for foot in node.contacts:
                 if foot in FEET:   # a sole resting on an obstacle's top is the contact, not a collision
                     surface = self.kin.planned.contacts[node.segment][foot]

@@ -90,6 +90,7 @@ class DynamicReport:
     ends_past_obstacles: bool
     ends_on_both_feet: bool
     collision_pairs: int
+    solver: str = "boxfddp"    # the solver of the kept solve (older plan files have no field: BoxFDDP)
 
     def to_json_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in fields(self)}

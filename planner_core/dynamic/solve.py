@@ -97,11 +97,12 @@ class SolveOutcome:
 
 def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
                deadline: float | None = None, offset: int = 0) -> SolveOutcome:
-    """Solve `dp.problem` from (xs0, us0) within options.max_iterations and the deadline."""
+    """Solve `dp.problem` with the solver it was built for, from (xs0, us0), within
+    options.max_iterations and the deadline."""
     start = time.perf_counter()
     deadline = start + options.time_limit_s if deadline is None else deadline
-    solver = crocoddyl.SolverBoxFDDP(dp.problem) if options.solver == "boxfddp" else crocoddyl.SolverFDDP(dp.problem)
-    if options.solver == "boxfddp":
+    solver = crocoddyl.SolverBoxFDDP(dp.problem) if dp.solver == "boxfddp" else crocoddyl.SolverFDDP(dp.problem)
+    if dp.solver == "boxfddp":
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
     solver.th_stop = options.stop_threshold
