@@ -57,7 +57,10 @@ class DynamicOptions:
     friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
     min_normal_force: lower bound (N) on every contact's normal force in the cone barrier.
     cop_margin: fraction of the sole half-extents kept free of the centre of pressure (0 = whole sole).
-    joint_limit_margin: rad kept from each joint position limit in the barrier.
+    joint_limit_margin: rad kept from each joint position limit in the barrier (less where the
+            standing pose itself is closer to the limit). The barrier is soft:
+            at 0.02 ergoCub ended 0.042 rad beyond a limit; at 0.08 it stays within, and G1 still
+            passes every check (measured on the knee-knocker).
     region_barrier: keep every planned frame not in contact inside an axis-aligned box within the
             IRIS region of its Bézier piece at that knot (native Crocoddyl bounds, cheap).
     collision: also put a barrier on coal distances between the robot's collision geometry and the
@@ -102,7 +105,7 @@ class DynamicOptions:
     friction_facets: int = 4
     min_normal_force: float = 0.0
     cop_margin: float = 0.1
-    joint_limit_margin: float = 0.02
+    joint_limit_margin: float = 0.08
     velocity_limit_fraction: float = 0.9
     torque_limit_fraction: float = 1.0
     torque_barrier_fraction: float = 0.95

@@ -192,8 +192,12 @@ class ProblemBuilder:
         nv = self.model.nv
         margin = self.options.joint_limit_margin
         vmax = self.options.velocity_limit_fraction * np.asarray(self.robot.velocity_limit)
-        lb = np.concatenate([np.full(6, -BIG), self.robot.position_lower + margin, np.full(6, -BIG), -vmax])
-        ub = np.concatenate([np.full(6, BIG), self.robot.position_upper - margin, np.full(6, BIG), vmax])
+        # the margin never excludes the standing pose (Valkyrie stands with its neck at a limit)
+        standing = self.x0[7: self.model.nq]
+        lower = np.minimum(self.robot.position_lower + margin, standing)
+        upper = np.maximum(self.robot.position_upper - margin, standing)
+        lb = np.concatenate([np.full(6, -BIG), lower, np.full(6, -BIG), -vmax])
+        ub = np.concatenate([np.full(6, BIG), upper, np.full(6, BIG), vmax])
         xref = np.concatenate([pin.neutral(self.model), np.zeros(nv)])
         self._add(costs, "limits", crocoddyl.ResidualModelState(self.state, xref, self.nu), self.w.joint_limits,
                   crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
