@@ -94,8 +94,9 @@ class DynamicOptions:
     solver: "boxfddp" (torque bounds as control box), "fddp" (torque limits as a barrier at
             torque_barrier_fraction of them), or "auto" (the default): BoxFDDP, then FDDP from the
             same guess when BoxFDDP stalls. Measured on the knee-knocker: BoxFDDP passes every
-            physical check on G1 in 102 iterations (FDDP: 159, friction 1.4e-3); on Valkyrie BoxFDDP
-            stalls after 89 (the guess's torques lie far outside the box) where FDDP converges.
+            physical check on G1 in about 100 iterations (FDDP: 159, friction 1.4e-3); on Valkyrie
+            BoxFDDP stalls after 17-89 (the guess's torques lie far outside the box) where FDDP
+            converges.
     """
 
     knots: tuple[int, ...] | None = None
