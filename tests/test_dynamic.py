@@ -67,6 +67,8 @@ def test_solve_meets_the_bars(setup, solved):
     plan, _ = solved
     report = plan.report
     assert report.status == "converged" and report.converged
+    # solver "auto": BoxFDDP converged, so FDDP was never tried
+    assert report.solver == "boxfddp" and set(report.guesses) == {"ik/boxfddp"}
     assert report.gap < 1e-6
     assert report.max_torque_ratio <= 1.0 + 1e-9
     assert report.max_friction_violation <= 1e-3
@@ -135,6 +137,9 @@ def test_json_round_trip(solved):
     assert back.to_json_dict() == json.loads(text)
     assert set(plan.to_json_dict()["forces"]) == {"LF", "RF", "LH", "RH"}
     assert np.asarray(plan.to_json_dict()["forces"]["LH"]).shape[1] == 3
+    older = json.loads(text)                 # plan files written before the report named its solver
+    del older["report"]["solver"]
+    assert DynamicPlan.from_json_dict(older).report.solver == "boxfddp"
 
 
 def test_cancel_returns_the_last_iterate(setup):
