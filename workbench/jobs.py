@@ -8,8 +8,8 @@ Event as `cancel`. Messages come back through a multiprocessing Queue as tuples:
     ("stage", text) | ("progress", iteration, cost, gap) | ("done", result_dict) | ("error", text)
 
 A poll thread in the GUI process turns them into callbacks. Cancel sets the event (the solver stops
-after its current iteration) and terminates the process if it has not ended within
-`CANCEL_GRACE_S`, so a cancel always completes within a second. A child that dies without a
+after its current iteration); a process still alive after `CANCEL_GRACE_S` is terminated, then
+killed, so a cancel always completes within a second (0.85 s at most). A child that dies without a
 message is reported as crashed with its exit code; the server keeps running.
 """
 
@@ -30,7 +30,7 @@ from typing import Any, Callable
 import numpy as np
 
 DEFAULT_TARGET = "planner_core.dynamic:plan_dynamic"
-CANCEL_GRACE_S = 0.5
+CANCEL_GRACE_S = 0.4
 POLL_S = 0.05
 
 
@@ -160,6 +160,9 @@ class DynamicJob:
         self._poller = threading.Thread(target=self._poll, name="mcplan-dynamic-poll", daemon=True)
         self._finished = threading.Event()
         self._finish_lock = threading.Lock()
+        # One thread at a time reaps the child: two concurrent waitpid calls make one of them
+        # report a dead process as alive.
+        self._process_lock = threading.Lock()
 
     @property
     def running(self) -> bool:
@@ -176,10 +179,13 @@ class DynamicJob:
         if self._finished.is_set():
             return
         self._cancel.set()
-        self._process.join(CANCEL_GRACE_S)
-        if self._process.is_alive():
-            self._process.terminate()
-            self._process.join(0.3)
+        with self._process_lock:
+            self._process.join(CANCEL_GRACE_S)
+            for stop, wait_s in ((self._process.terminate, 0.2), (self._process.kill, 0.25)):
+                if not self._process.is_alive():
+                    break
+                stop()           # SIGTERM first; SIGKILL if the interpreter's teardown still hangs
+                self._process.join(wait_s)
         self._finish("cancelled", None)
 
     def wait(self, timeout: float | None = None) -> JobState:
@@ -229,7 +235,9 @@ class DynamicJob:
             try:
                 message = self._messages.get(timeout=POLL_S)
             except queue.Empty:
-                if not self._process.is_alive() and self._messages.empty():
+                with self._process_lock:
+                    alive = self._process.is_alive()
+                if not alive and self._messages.empty():
                     code = self._process.exitcode
                     if self._cancel.is_set():
                         self._finish("cancelled", None)
@@ -240,6 +248,7 @@ class DynamicJob:
                 self._finish("failed", "the dynamic worker's queue closed")
                 continue
             self._handle(message)
-        self._process.join(1.0)
-        if self._process.is_alive():
-            self._process.terminate()
+        with self._process_lock:
+            self._process.join(1.0)
+            if self._process.is_alive():
+                self._process.terminate()
