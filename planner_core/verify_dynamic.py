@@ -2,7 +2,7 @@
 
 Nothing here uses the solver's models or residuals: dynamics are re-derived with Pinocchio's RNEA and
 frame Jacobians, friction and centre of pressure from the reported wrenches with the true (circular)
-cone and the robot profile's sole rectangle, slip from frame velocities, clearance with coal on
+cone and the robot profile's sole rectangle, slip from frame velocities, drift and sole pose (height, tilt against the surface) from frame placements, clearance with coal on
 geometry built here from the robot's collision model. Only the physical model is shared: the robot's
 Pinocchio model with the armature (rotor inertia) the plan says it used.
 
@@ -40,6 +40,9 @@ TOL_SLIP = 0.01              # m/s
 TOL_PENETRATION = 0.01       # m
 TOL_FREE_FORCE = 1e-9        # N: wrench rows of a frame not in contact
 TOL_TARGET = 0.03            # m
+TOL_DRIFT = 0.01             # m a contact point may move from where its contact began
+TOL_SOLE_HEIGHT = 0.01       # m between a sole centre in contact and its surface plane
+TOL_SOLE_TILT = 0.05         # rad between a sole in contact and its surface (about 3 deg)
 
 
 def contact_targets(kin_plan) -> dict:
@@ -107,12 +110,16 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
     fids = {f: robot.frame_ids[f] for f in FEET + HANDS}
     rnea_worst, base_worst, integ_worst, jumps = 0.0, 0.0, 0.0, [0.0]
     slip, spin, friction, cop, free_force = 0.0, 0.0, 0.0, 0.0, 0.0
+    drift, sole_height, sole_tilt = (0.0, ""), 0.0, 0.0
+    contact_start = {}     # (frame, span t0) -> contact point at the span's first knot (world m)
+    # The sole frame (centre of the sole, axes of the standing foot) on the body that touches: the foot
+    # frame may sit above an ankle joint (G1's is on the pitch link, above the roll joint).
     soles = {}
     q0_data = model.createData()
     pin.framesForwardKinematics(model, q0_data, robot.q0)
     for foot in FEET:
-        R0 = q0_data.oMf[fids[foot]].rotation
-        soles[foot] = R0.T @ np.asarray(robot.sole_offset[foot])     # sole centre in the foot frame
+        sole0 = pin.SE3(np.eye(3), q0_data.oMf[fids[foot]].translation + np.asarray(robot.sole_offset[foot]))
+        soles[foot] = q0_data.oMi[contact_joint[foot]].actInv(sole0)     # sole frame in the body's joint frame
     for k in range(K):
         pin.computeJointJacobians(model, data, q[k])
         pin.forwardKinematics(model, data, q[k], v[k])
@@ -130,9 +137,9 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
             friction = max(friction, max(0.0, ft - span["mu"] * fn, -fn) / weight)
             oMf = data.oMf[fids[f]]
             if f in FEET:
-                sole_point = oMf.act(soles[f])
+                oMs = data.oMi[contact_joint[f]] * soles[f]
+                sole_point, R = oMs.translation, oMs.rotation
                 moment = w[3:] - np.cross(sole_point - oMf.translation, w[:3])
-                R = oMf.rotation
                 f_local, m_local = R.T @ w[:3], R.T @ moment
                 if f_local[2] > 1e-6:
                     cop_xy = np.array([-m_local[1], m_local[0]]) / f_local[2]
@@ -146,8 +153,17 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
                 velocity = pin.Motion(point_velocity, angular)
                 speed = float(np.linalg.norm(point_velocity))
                 spin = max(spin, float(np.linalg.norm(angular)))
+                point = np.asarray(span["point"], dtype=float)
+                sole_height = max(sole_height, abs(float((sole_point - point) @ normal)))
+                sole_tilt = max(sole_tilt, float(np.arccos(np.clip(R[:, 2] @ normal, -1.0, 1.0))))
+                contact_point = sole_point
             else:
                 speed = float(np.linalg.norm(pin.getFrameVelocity(model, data, fids[f], pin.LOCAL_WORLD_ALIGNED).linear))
+                contact_point = oMf.translation.copy()
+            start = contact_start.setdefault((f, span["t0"]), contact_point)
+            moved = float(np.linalg.norm(contact_point - start))
+            if moved > drift[0]:
+                drift = (moved, f"{f} at t={t[k]:.2f} s")
             if t[k] < span["t1"] - 1e-9 or span["t1"] >= t[-1] - 1e-9:   # at t1 the frame lifts off
                 slip = max(slip, speed)
         if k + 1 < K:
@@ -188,6 +204,10 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
         Check("friction", friction <= TOL_FRICTION, friction, TOL_FRICTION, "max(|f_t| - mu f_n, -f_n) / (m g), circular cone"),
         Check("centre_of_pressure", cop <= TOL_COP, cop, TOL_COP, "m outside the sole rectangle"),
         Check("no_slip", slip <= TOL_SLIP, slip, TOL_SLIP, "max speed (m/s) of a contact point (sole centre, hand frame) over [t0, t1) of its contacts"),
+        Check("contact_drift", drift[0] <= TOL_DRIFT, drift[0], TOL_DRIFT,
+              f"max distance (m) a contact point (sole centre, hand frame) moved from where its contact began, {drift[1] or 'none'}"),
+        Check("sole_height", sole_height <= TOL_SOLE_HEIGHT, sole_height, TOL_SOLE_HEIGHT, "max |distance| (m) of a sole centre in contact from its surface plane"),
+        Check("sole_tilt", sole_tilt <= TOL_SOLE_TILT, sole_tilt, TOL_SOLE_TILT, "max angle (rad) between a sole in contact and its surface"),
         Check("foot_rotation_in_contact", True, spin, float("inf"), "max sole angular speed in contact (rad/s), informative"),
         Check("no_force_off_contact", free_force <= TOL_FREE_FORCE, free_force, TOL_FREE_FORCE, "N on frames not in contact"),
         Check("clearance", clearance >= -TOL_PENETRATION, clearance, -TOL_PENETRATION, f"min signed distance (m), {pair}"),

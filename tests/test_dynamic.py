@@ -126,6 +126,38 @@ def test_verification_detects_tampering(setup, solved):
     assert not verify_dynamic(data, robot, scene).check("clearance").passed
 
 
+def test_verification_detects_drift_and_tilted_soles(setup, solved):
+    import pinocchio as pin
+
+    robot, scene, _ = setup
+    plan, _ = solved
+    data = plan.to_json_dict()
+    q, t = np.array(data["q"]), np.array(data["t"])
+    q[:, 0] += 0.03 * t / t[-1]            # the whole robot creeps 3 cm, at 0.9 cm/s: under the slip bar
+    data["q"] = q.tolist()
+    report = verify_dynamic(data, robot, scene)
+    assert report.check("no_slip").passed               # the speeds in v are untouched
+    assert not report.check("contact_drift").passed
+    assert report.check("contact_drift").value == pytest.approx(0.03 * 1.9 / t[-1], rel=0.05)  # longest spans: 1.9 s
+    assert report.check("sole_tilt").passed and report.check("sole_height").passed
+    data = plan.to_json_dict()
+    q = np.array(data["q"])
+    pitch = pin.Quaternion(pin.utils.rpyToMatrix(0.0, 0.1, 0.0))
+    for k in range(len(q)):                              # the whole motion pitched 0.1 rad about the base
+        base = pin.Quaternion(q[k, 6], *q[k, 3:6])
+        q[k, 3:7] = (base * pitch).coeffs()
+    data["q"] = q.tolist()
+    report = verify_dynamic(data, robot, scene)
+    assert report.check("sole_tilt").value == pytest.approx(0.1, abs=0.01) and not report.check("sole_tilt").passed
+    data = plan.to_json_dict()
+    q = np.array(data["q"])
+    q[:, 2] -= 0.02                                      # the whole motion 2 cm into the floor
+    data["q"] = q.tolist()
+    report = verify_dynamic(data, robot, scene)
+    assert report.check("sole_height").value == pytest.approx(0.02, abs=0.003) and not report.check("sole_height").passed
+    assert report.check("contact_drift").passed and report.check("sole_tilt").passed
+
+
 def test_json_round_trip(solved):
     plan, _ = solved
     text = json.dumps(plan.to_json_dict())

@@ -78,7 +78,10 @@ class DynamicOptions:
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
             Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
             The value is recorded in the plan and the verification uses the same model.
-    contact_damping: Baumgarte velocity gain (1/s) of the contact models (position gain 0).
+    contact_damping: Baumgarte velocity gain (1/s) of the contact models.
+    contact_stiffness: Baumgarte position gain (1/s²) towards the planned contact placement. With 0 the
+            Euler-discretised contacts drifted: on the G1 crossing a stance sole moved 2 cm and sank
+            1.4 cm into the floor, on Valkyrie 7.7 cm and 4.7 cm, each within the 1 cm/s slip bar.
     initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
             G1 knee-knocker it ends at cost 2.4e3 clear of the sill, where the paper's "static" guess
             stalls at 2.1e4 with a knee 15 cm inside it), "static" (standing pose with
@@ -116,6 +119,7 @@ class DynamicOptions:
     collision_activation: float = 0.10
     collision_rounds: int = 2
     contact_damping: float = 30.0
+    contact_stiffness: float = 100.0
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
     initial_guess: str = "ik"

@@ -5,9 +5,11 @@ Nodes, in time order. Segment j has N_j running knots of dt_j = duration_j / N_j
 `planned.contacts[j]`: a ContactModel6D at the sole centre of each foot in contact (a frame added to a
 private copy of the model, so friction and centre of pressure are taken about the sole) and a
 ContactModel3D at each hand in contact; both in LOCAL_WORLD_ALIGNED, so contact forces are world-axes
-forces on the robot. Where a contact is made (a frame in contact in segment j+1 but not in j) an
-ActionModelImpulseFwdDynamics with all contacts of segment j+1 joins them (the landing velocity goes
-to zero there). A terminal node holds the last segment's contacts.
+forces on the robot, with Baumgarte gains towards the planned placement (a sole flat at its Bézier
+target, a hand at its point) so that the discretised contacts do not drift. Where a contact is made (a
+frame in contact in segment j+1 but not in j) an ActionModelImpulseFwdDynamics with all contacts of
+segment j+1 joins them (the landing velocity goes to zero there) and costs the landing frame's
+placement (sole: position and orientation). A terminal node holds the last segment's contacts.
 
 Costs per running knot (weights in DynamicWeights): translation of every planned frame to its Bézier
 reference (by role: motion, fixed, knee, free; frames in contact are held by the contact), foot
@@ -281,17 +283,20 @@ class ProblemBuilder:
     # ---------------------------------------------------------------- contacts
     def _contacts(self, node: Node):
         contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
-        gains = np.array([0.0, self.options.contact_damping])
+        gains = np.array([self.options.contact_stiffness, self.options.contact_damping])
         refs = self.references
         for frame in node.contacts:
             fid = self.contact_ids[frame]
             if frame in FEET:
-                placement = pin.SE3(self.sole_rotation0[frame], refs[frame][self._index] + self.sole_offset[frame])
-                model = crocoddyl.ContactModel6D(self.state, fid, placement, pin.LOCAL_WORLD_ALIGNED, self.nu, gains)
+                model = crocoddyl.ContactModel6D(self.state, fid, self._sole_placement(frame), pin.LOCAL_WORLD_ALIGNED, self.nu, gains)
             else:
                 model = crocoddyl.ContactModel3D(self.state, fid, refs[frame][self._index], pin.LOCAL_WORLD_ALIGNED, self.nu, gains)
             contacts.addContact(f"contact_{frame}", model)
         return contacts
+
+    def _sole_placement(self, foot: str) -> pin.SE3:
+        """The planned sole frame at the current knot: the foot's reference, flat as when standing."""
+        return pin.SE3(self.sole_rotation0[foot], self.references[foot][self._index] + self.sole_offset[foot])
 
     def _impulses(self, node: Node):
         impulses = crocoddyl.ImpulseModelMultiple(self.state)
@@ -319,11 +324,11 @@ class ProblemBuilder:
             if node.kind == "impulse":
                 costs = crocoddyl.CostModelSum(self.state, 0)
                 new = set(node.contacts) - set(self.kin.planned.contacts[node.segment - 1])
-                for frame in sorted(new):
-                    fid = self.contact_ids[frame]
-                    target = refs[frame] + (self.sole_offset[frame] if frame in FEET else 0.0)
-                    self._add(costs, f"land_{frame}", crocoddyl.ResidualModelFrameTranslation(self.state, fid, target, 0),
-                              self.w.impulse_track)
+                for frame in sorted(new):   # a sole lands flat where planned; a hand at its point
+                    residual = (crocoddyl.ResidualModelFramePlacement(self.state, self.contact_ids[frame], self._sole_placement(frame), 0)
+                                if frame in FEET else
+                                crocoddyl.ResidualModelFrameTranslation(self.state, self.contact_ids[frame], refs[frame], 0))
+                    self._add(costs, f"land_{frame}", residual, self.w.impulse_track)
                 self._regularisation(costs, self.w.posture, self.w.velocity, nu=0)
                 model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), costs, 0.0, 1e-12, True)
                 running.append(model)
