@@ -9,10 +9,14 @@ plan_dynamic (wall time measured around it), then planner_core.verify_dynamic wi
 every contact frame at the end of its segment. Bars (issue "Dynamic stage"): converged; |tau| <= limit;
 friction violation <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/s); penetration <= 1 cm;
 base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
-Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub).
+Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub). Two rows go beyond the issue's list:
+contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0.05 rad of their surface)
+and every check of verify_dynamic.
 
---option overrides one DynamicOptions field (a JSON value: --option max_iterations=60 --option
-solver='"fddp"'), for experiments; the bars are always those of the issue.
+Options are each robot's defaults (DynamicOptions.for_robot: the profile's [dynamic_weights]). --option
+overrides one DynamicOptions field (a JSON value: --option max_iterations=60 --option solver='"fddp"';
+--option 'weights={"cop": 3e6}' changes only the weights named), for experiments; the bars are always
+those of the issue.
 
 --synthetic replaces the kinematic plan by planner_core.dynamic.synthetic (a backward step), to time
 the stage on a problem that does not depend on the kinematic planner.
@@ -52,8 +56,18 @@ def kinematic_plan(name: str, robot, scene, synthetic: bool, workdir: Path):
     return plan_kinematic(scene, robot, sequence)
 
 
-def run(name: str, robot_path: str | None, options: DynamicOptions, synthetic: bool, workdir: Path) -> dict:
+def robot_options(robot, overrides: dict) -> DynamicOptions:
+    """The robot's defaults (DynamicOptions.for_robot) with `overrides`; a `weights` override changes
+    only the weights it names."""
+    data = DynamicOptions.for_robot(robot).to_dict()
+    overrides = dict(overrides)
+    data["weights"].update(overrides.pop("weights", {}))
+    return DynamicOptions.from_dict({**data, **overrides})
+
+
+def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, workdir: Path) -> dict:
     robot = load_robot(name, search_path=robot_path)
+    options = robot_options(robot, overrides)
     scene = load_scene("knee_knocker")
     kin = kinematic_plan(name, robot, scene, synthetic, workdir)
     started = time.perf_counter()
@@ -78,6 +92,11 @@ def run(name: str, robot_path: str | None, options: DynamicOptions, synthetic: b
         ("RNEA (independent)", check("rnea_torque").passed and check("rnea_base").passed,
          f"{check('rnea_torque').value:.1e} N·m, base {check('rnea_base').value:.1e}"),
         ("CoP in sole", check("centre_of_pressure").passed, f"{1000 * check('centre_of_pressure').value:.2f} mm"),
+        ("contacts hold", all(check(n).passed for n in ("contact_drift", "sole_height", "sole_tilt")),
+         f"drift {100 * check('contact_drift').value:.2f} cm, sole height {100 * check('sole_height').value:.2f} cm, "
+         f"tilt {check('sole_tilt').value:.3f} rad"),
+        ("every verify check", verification.passed,
+         "all " + str(len(verification.checks)) if verification.passed else "failed: " + ", ".join(c.name for c in verification.failed)),
         (f"wall <= {TIME_BAR[name]:.0f} s", wall <= TIME_BAR[name], f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f})"),
     ]
     print(f"\n{name}  ({'synthetic step' if synthetic else 'knee-knocker'}, {r.knots} knots, "
@@ -108,12 +127,10 @@ def main(argv=None) -> int:
     for item in args.option:
         key, _, value = item.partition("=")
         overrides[key] = json.loads(value)
-    options = DynamicOptions.from_dict({**DynamicOptions().to_dict(), **overrides})
-
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.robots:
-            results.append(run(name, args.robot_path, options, args.synthetic, Path(tmp)))
+            results.append(run(name, args.robot_path, overrides, args.synthetic, Path(tmp)))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0 if all(all(r["bars"].values()) for r in results) else 1

@@ -15,6 +15,8 @@ Profile fields (see robots/*.toml for commented examples):
   [limits] position = {joint = [lo, hi]}, torque = {joint = N·m}, velocity = {joint = rad/s}
   [clearance] one radius (m) per planned frame
   [reach] samples, planes, seed               see planner_core.reach
+  [dynamic_weights] NAME = value              this robot's dynamic-stage cost weights (names of
+      planner_core.dynamic.options.DynamicWeights; the rest keep their defaults)
 """
 
 from __future__ import annotations
@@ -103,6 +105,7 @@ class Robot:
     sole_half_extents: Mapping[str, np.ndarray]
     clearance: Mapping[str, float]
     reach: ReachOptions
+    dynamic_weights: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 
     def create_data(self) -> pin.Data:
         return self.model.createData()
@@ -184,7 +187,7 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
     root = Fields(read_toml(path), path)
     root.reject_unknown(
         {"name", "description", "model", "urdf", "package_dirs", "locked_joints", "extra_frames",
-         "frames", "standing", "limits", "clearance", "reach"}
+         "frames", "standing", "limits", "clearance", "reach", "dynamic_weights"}
     )
     clearance = _read_clearance(root.table_of("clearance"))
     reach = _read_reach(root.table_of("reach", {}))
@@ -220,6 +223,7 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         sole_half_extents=MappingProxyType({foot: frozen_array(sole[1]) for foot, sole in soles.items()}),
         clearance=MappingProxyType(clearance),
         reach=reach,
+        dynamic_weights=MappingProxyType(_read_weights(root.table_of("dynamic_weights", {}))),
     )
 
 
@@ -404,6 +408,12 @@ def _read_clearance(fields: Fields) -> dict[str, float]:
             raise fields.error(frame, f"clearance radius {value} m is outside {CLEARANCE_RANGE} m (a unit mistake?)")
         clearance[frame] = value
     return clearance
+
+
+def _read_weights(fields: Fields) -> dict[str, float]:
+    """Positive weights by name; the names are checked against DynamicWeights where they are used
+    (DynamicOptions.for_robot), so that loading a robot does not import the dynamic stage."""
+    return {key: fields.number(key, positive=True) for key in fields.table}
 
 
 def _read_reach(fields: Fields) -> ReachOptions:

@@ -246,6 +246,25 @@ def test_bad_options_name_the_field():
     assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction
 
 
+def test_robot_profile_weights_reach_the_options(tmp_path):
+    from planner_core.robot import robots_dir
+
+    text = (robots_dir() / "g1.toml").read_text()
+    path = tmp_path / "g1.toml"
+    path.write_text(text + "\n[dynamic_weights]\ncontact_velocity = 2e6\n")
+    options = DynamicOptions.for_robot(load_robot(path), max_iterations=7)
+    assert options.weights.contact_velocity == 2e6 and options.max_iterations == 7
+    assert options.weights.cop == DynamicOptions().weights.cop          # the rest keep their defaults
+    path.write_text(text + "\n[dynamic_weights]\ncontact_velocty = 2e6\n")
+    with pytest.raises(SpecError) as error:
+        DynamicOptions.for_robot(load_robot(path))
+    assert error.value.field == "dynamic_weights.contact_velocty" and str(path) in str(error.value)
+    path.write_text(text + "\n[dynamic_weights]\ncop = -1.0\n")
+    with pytest.raises(SpecError) as error:
+        load_robot(path)
+    assert error.value.field == "dynamic_weights.cop"
+
+
 def test_distance_residual_matches_coal_and_finite_differences():
     """The compiled coal-distance residual, used as Crocoddyl uses it (inside a CostModelResidual),
     against coal.distance called directly from Python, and its Jacobian against central differences."""

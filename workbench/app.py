@@ -223,7 +223,7 @@ class Workbench:
             return
         self.run_button.disabled = True
         try:
-            options = DynamicOptions()
+            options = DynamicOptions.for_robot(self.session.robot)
             self.iteration_budget = options.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),

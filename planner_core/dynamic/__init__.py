@@ -67,7 +67,7 @@ def _solvers(options: DynamicOptions) -> tuple[str, ...]:
 def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, progress: Progress | None = None,
                  cancel=None) -> DynamicPlan:
     """Solve the dynamic stage for `kin_plan` (see the module docstring)."""
-    options = options or DynamicOptions()
+    options = DynamicOptions.for_robot(robot) if options is None else options
     set_openmp_threads(options.threads)
     started = time.perf_counter()
     deadline = started + options.time_limit_s

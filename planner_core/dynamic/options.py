@@ -148,6 +148,16 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "threads", "must be at least 1")
         object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))
 
+    @classmethod
+    def for_robot(cls, robot, **changes) -> "DynamicOptions":
+        """The defaults with the robot profile's `[dynamic_weights]` (the paper tuned its weights per
+        robot too), then `changes` (option fields)."""
+        known = {f.name for f in fields(DynamicWeights)}
+        for name in robot.dynamic_weights:
+            if name not in known:
+                raise SpecError(robot.profile_path, f"dynamic_weights.{name}", f"unknown weight (known: {', '.join(sorted(known))})")
+        return replace(cls(weights=DynamicWeights(**robot.dynamic_weights)), **changes)
+
     def mu(self, surface_name: str) -> float:
         return float(self.friction.get(surface_name, self.default_friction))
 
