@@ -82,6 +82,9 @@ class DynamicOptions:
     contact_stiffness: Baumgarte position gain (1/s²) towards the planned contact placement. With 0 the
             Euler-discretised contacts drifted: on the G1 crossing a stance sole moved 2 cm and sank
             1.4 cm into the floor, on Valkyrie 7.7 cm and 4.7 cm, each within the 1 cm/s slip bar.
+            At 100 they stay within 5 mm on all three crossings. 25 and 50 let G1 converge sooner
+            (125 and 132 iterations, against 169) but at 50 Valkyrie slips at 1.01 cm/s and ergoCub
+            fails joint limits, slip and clearance (measured).
     initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
             G1 knee-knocker it ends at cost 2.4e3 clear of the sill, where the paper's "static" guess
             stalls at 2.1e4 with a knee 15 cm inside it), "static" (standing pose with
