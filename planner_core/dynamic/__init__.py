@@ -75,8 +75,20 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     builders = {solver: ProblemBuilder(kin_plan, robot, scene, replace(options, solver=solver))
                 for solver in _solvers(options)}
     configurations = ik_configurations(next(iter(builders.values())), robot) if need_ik else None
-    first = {solver: builder.build(collision_configurations=configurations) for solver, builder in builders.items()}
-    build_seconds = time.perf_counter() - started
+    first = {}
+    build_seconds = time.perf_counter() - started      # the builders and the IK guess so far
+
+    def first_problem(solver: str):
+        """The solver's problem with the pairs near the guess, built when first needed: the FDDP
+        problem of "auto" only where BoxFDDP stalls (building it costs as much as the first)."""
+        nonlocal build_seconds
+        if solver not in first:
+            begin = time.perf_counter()
+            first[solver] = builders[solver].build(collision_configurations=configurations)
+            build_seconds += time.perf_counter() - begin
+        return first[solver]
+
+    first_problem(next(iter(builders)))
     guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)
     outcomes, problems = {}, {}
     offset = 0
@@ -84,7 +96,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
         for solver, builder in builders.items():
             if is_cancelled(cancel) and outcomes:
                 break
-            dp = first[solver]
+            dp = first_problem(solver)
             xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
             key = (guess, solver)
             problems[key], outcomes[key] = solve_with_pair_refinement(builder, dp, xs0, us0, builder.options, progress,
