@@ -236,6 +236,23 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     assert np.all([np.all(np.isfinite(x)) for x in outcome.xs])
 
 
+def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
+    import planner_core.dynamic as stage
+
+    real = stage.run_solver
+
+    def boxfddp_stalls(dp, xs0, us0, options, *args, **kwargs):
+        outcome = real(dp, xs0, us0, replace(options, max_iterations=1) if dp.solver == "boxfddp" else options, *args, **kwargs)
+        return replace(outcome, status="stalled") if dp.solver == "boxfddp" else outcome
+
+    monkeypatch.setattr(stage, "run_solver", boxfddp_stalls)
+    robot, scene, kin = setup
+    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, max_iterations=10))
+    assert plan.report.solver == "fddp"
+    assert set(plan.report.guesses) == {"ik/boxfddp", "ik/fddp"}
+    assert plan.report.guesses["ik/boxfddp"]["status"] == "stalled"
+
+
 def test_bad_options_name_the_field():
     with pytest.raises(SpecError, match="initial_guess"):
         DynamicOptions(initial_guess="zero")
