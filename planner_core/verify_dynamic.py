@@ -2,9 +2,10 @@
 
 Nothing here uses the solver's models or residuals: dynamics are re-derived with Pinocchio's RNEA and
 frame Jacobians, friction and centre of pressure from the reported wrenches with the true (circular)
-cone and the robot profile's sole rectangle, slip from frame velocities, drift and sole pose (height, tilt against the surface) from frame placements, clearance with coal on
-geometry built here from the robot's collision model. Only the physical model is shared: the robot's
-Pinocchio model with the armature (rotor inertia) the plan says it used.
+cone and the robot profile's sole rectangle, slip from frame velocities, drift and sole pose (height
+and tilt against the surface) from placements, clearance with coal on geometry built here from the
+robot's collision model. Only the physical model is shared: the robot's Pinocchio model with the
+armature (rotor inertia) the plan says it used.
 
     report = verify_dynamic(plan, robot, scene)          # plan: DynamicPlan or its JSON dict
     report.passed, report.check("rnea_torque").value
