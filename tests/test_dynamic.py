@@ -225,7 +225,7 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     configurations = ik_configurations(builder, robot)
     dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
     xs0, us0 = ik_guess(dp, robot, configurations)
-    final, outcome = solve_with_pair_refinement(builder, dp, xs0, us0, options, None, None, float("inf"), 0)
+    final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
     first = run_solver(dp, xs0, us0, options)        # the refinement's first solve, deterministic
     expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
     assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0

@@ -34,13 +34,16 @@ __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "D
 _RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "cancelled": 4}
 
 
-def solve_with_pair_refinement(builder: ProblemBuilder, dp, xs0, us0, options: DynamicOptions, progress, cancel,
+def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicOptions, progress, cancel,
                                deadline: float, offset: int):
-    """Solve `dp`; then, up to options.collision_rounds times: if the solution brings a pair that has
-    no barrier within collision_margin (the pairs were chosen at the guess's configurations, which can
-    be far from where the links went), add every pair within collision_activation of the solution,
-    rebuild, and continue from the solution within the same iteration budget and deadline. Returns
-    the last problem and the combined outcome."""
+    """Solve the problem `start()` gives with its guess, (dp, xs0, us0); then, up to
+    options.collision_rounds times: if the solution brings a pair that has no barrier within
+    collision_margin (the pairs were chosen at the guess's configurations, which can be far from where
+    the links went), add every pair within collision_activation of the solution, rebuild, and continue
+    from the solution within the same iteration budget and deadline. Returns the last problem and the
+    combined outcome. The first problem comes from `start` so that nothing outside holds it: it is
+    freed before the next one is built (see plan_dynamic)."""
+    dp, xs0, us0 = start()
     outcome = run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
     for _ in range(options.collision_rounds):
         remaining = options.max_iterations - outcome.iterations
@@ -51,12 +54,18 @@ def solve_with_pair_refinement(builder: ProblemBuilder, dp, xs0, us0, options: D
         if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
             break
         merged = [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
+        dp = None   # free the solved problem before building the next one (see plan_dynamic)
         dp = builder.build(pairs_per_node=merged)
         more = run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress, cancel,
                           deadline, offset + outcome.iterations)
         outcome = SolveOutcome(more.status, more.xs, more.us, outcome.iterations + more.iterations, more.cost, more.gap,
                                outcome.history + more.history, outcome.seconds + more.seconds)
     return dp, outcome
+
+
+def _preference(outcome: SolveOutcome) -> tuple[int, float]:
+    """Sort key of the outcomes: converged first, then the lower cost."""
+    return _RANK[outcome.status], outcome.cost if np.isfinite(outcome.cost) else np.inf
 
 
 def _solvers(options: DynamicOptions) -> tuple[str, ...]:
@@ -75,37 +84,37 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     builders = {solver: ProblemBuilder(kin_plan, robot, scene, replace(options, solver=solver))
                 for solver in _solvers(options)}
     configurations = ik_configurations(next(iter(builders.values())), robot) if need_ik else None
-    first = {}
     build_seconds = time.perf_counter() - started      # the builders and the IK guess so far
 
-    def first_problem(solver: str):
-        """The solver's problem with the pairs near the guess, built when first needed: the FDDP
-        problem of "auto" only where BoxFDDP stalls (building it costs as much as the first)."""
+    def start(solver: str, guess: str):
+        """A problem for `solver` with the pairs near the guess's configurations, and the guess. Each
+        solve gets its own problem, built when needed (the FDDP problem of "auto" only where BoxFDDP
+        stalls) and dropped when no longer needed: one problem takes ~1.5 GB on ergoCub, and building
+        one while another was alive took 10 s instead of 1-1.5 s (measured)."""
         nonlocal build_seconds
-        if solver not in first:
-            begin = time.perf_counter()
-            first[solver] = builders[solver].build(collision_configurations=configurations)
-            build_seconds += time.perf_counter() - begin
-        return first[solver]
+        begin = time.perf_counter()
+        dp = builders[solver].build(collision_configurations=configurations)
+        build_seconds += time.perf_counter() - begin
+        xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
+        return dp, xs0, us0
 
-    first_problem(next(iter(builders)))
     guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)
-    outcomes, problems = {}, {}
+    outcomes, chosen, dp = {}, None, None
     offset = 0
     for guess in guesses:
         for solver, builder in builders.items():
             if is_cancelled(cancel) and outcomes:
                 break
-            dp = first_problem(solver)
-            xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
             key = (guess, solver)
-            problems[key], outcomes[key] = solve_with_pair_refinement(builder, dp, xs0, us0, builder.options, progress,
-                                                                      cancel, deadline, offset)
+            solved, outcomes[key] = solve_with_pair_refinement(builder, lambda: start(solver, guess), builder.options,
+                                                               progress, cancel, deadline, offset)
             offset += outcomes[key].iterations
+            if chosen is None or _preference(outcomes[key]) < _preference(outcomes[chosen]):
+                chosen, dp = key, solved
+            solved = None                            # not alive during the next build, unless kept as dp
             if outcomes[key].status != "stalled":   # "auto": FDDP only where BoxFDDP stalled
                 break
-    chosen = min(outcomes, key=lambda k: (_RANK[outcomes[k].status], outcomes[k].cost if np.isfinite(outcomes[k].cost) else np.inf))
-    best, dp = outcomes[chosen], problems[chosen]
+    best = outcomes[chosen]
     _, t, q, v, tau, forces, jumps = knots_from_solution(dp, best.xs, best.us)
     spans = contact_spans(kin_plan, options)
     numbers = measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, spans)
