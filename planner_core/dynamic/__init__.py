@@ -5,7 +5,8 @@
 One shooting problem over the whole horizon (problem.py), solved with SolverBoxFDDP (solve.py) from
 the paper's static guess or an IK warm start (initial.py); the result is a DynamicPlan (result.py)
 whose report is measured on the output (extract.py). planner_core.verify_dynamic re-checks it
-independently.
+independently. `options=None` means the robot's defaults, `DynamicOptions.for_robot(robot)` (the
+profile's `[dynamic_weights]`).
 
 Cancellation: `cancel` is a callable returning bool or an object with `is_set()` (threading.Event).
 It is polled after every solver iteration; a cancelled solve returns its last iterate with
