@@ -27,7 +27,7 @@ from .initial import ik_configurations, ik_guess, static_guess
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .problem import ProblemBuilder
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
-from .solve import Progress, SolveOutcome, is_cancelled, run_solver, set_openmp_threads
+from .solve import Progress, SolveOutcome, is_cancelled, run_solver, run_with_warmup, set_openmp_threads
 
 __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "ContactSpan",
            "FrameTracking", "DEFAULT_FRICTION"]
@@ -37,7 +37,7 @@ _RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "ca
 
 def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicOptions, progress, cancel,
                                deadline: float, offset: int):
-    """Solve the problem `start()` gives with its guess, (dp, xs0, us0); then, up to
+    """Solve the problem `start()` gives from its guess, (dp, xs0, us0), with the warm-up; then, up to
     options.collision_rounds times: if the solution brings a pair that has no barrier within
     collision_margin (the pairs were chosen at the guess's configurations, which can be far from where
     the links went), add every pair within collision_activation of the solution, rebuild, and continue
@@ -45,7 +45,7 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
     combined outcome. The first problem comes from `start` so that nothing outside holds it: it is
     freed before the next one is built (see plan_dynamic)."""
     dp, xs0, us0 = start()
-    outcome = run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
+    outcome = run_with_warmup(dp, xs0, us0, options, progress, cancel, deadline, offset)
     for _ in range(options.collision_rounds):
         remaining = options.max_iterations - outcome.iterations
         if outcome.status in ("cancelled", "time_limit") or remaining < 1:
@@ -57,10 +57,8 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
         merged = [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
         dp = None   # free the solved problem before building the next one (see plan_dynamic)
         dp = builder.build(pairs_per_node=merged)
-        more = run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress, cancel,
-                          deadline, offset + outcome.iterations)
-        outcome = SolveOutcome(more.status, more.xs, more.us, outcome.iterations + more.iterations, more.cost, more.gap,
-                               outcome.history + more.history, outcome.seconds + more.seconds)
+        outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress,
+                                          cancel, deadline, offset + outcome.iterations))
     return dp, outcome
 
 

@@ -55,7 +55,13 @@ class DynamicOptions:
     dt:     knot spacing (s) when `knots` is None.
     friction: Coulomb μ per surface name; others use `default_friction` (DEFAULT_FRICTION).
     friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
-    min_normal_force: lower bound (N) on every contact's normal force in the cone barrier.
+    friction_margin: fraction of μ kept free in the cone barrier (the solve uses (1 - margin) μ; the
+            report and the verification use μ). The barrier is soft: an optimum that leans on the cone
+            sits slightly outside it. On the G1 crossing a hand on a jamb carried 34 N at 0.62 of its
+            normal force with μ = 0.6 (violation 1.8e-3 m g); with 0.1 the violation is 0 (measured).
+    normal_force_margin: lower bound on every contact's normal force in the cone barrier, as a
+            fraction of body weight: it keeps an unloaded hand from pulling (-f_n) or sliding at f_n ≈ 0.
+            On the G1 crossing the left hand pulled 0.5 N (1.5e-3 m g) at 0; at 3e-3 it pushes 1 N.
     cop_margin: fraction of the sole half-extents kept free of the centre of pressure (0 = whole sole).
     joint_limit_margin: rad kept from each joint position limit in the barrier (less where the
             standing pose itself is closer to the limit). The barrier is soft:
@@ -90,7 +96,14 @@ class DynamicOptions:
             stalls at 2.1e4 with a knee 15 cm inside it), "static" (standing pose with
             gravity-compensating torques), or "best" (solve from both and keep the better:
             converged first, then lower cost).
-    max_iterations, time_limit_s: solver budget; the time limit is checked after every iteration.
+    warmup_scale: the first solve from the guess runs with the friction, CoP and contact-velocity
+            weights scaled by this factor, until feasible with an expected improvement below
+            warmup_relative_stop × cost; the full problem then goes on from there (1 turns it off).
+            The guess's contact forces lie far outside the cones (friction is 98 % of its cost on G1),
+            and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
+            the warm-up reaches a feasible iterate in ~20 (measured on the knee-knocker).
+    max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
+            limit is checked after every iteration.
     threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
     stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
     relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
@@ -110,7 +123,8 @@ class DynamicOptions:
     friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     default_friction: float = DEFAULT_FRICTION
     friction_facets: int = 4
-    min_normal_force: float = 0.0
+    friction_margin: float = 0.1
+    normal_force_margin: float = 3e-3
     cop_margin: float = 0.1
     joint_limit_margin: float = 0.08
     velocity_limit_fraction: float = 0.9
@@ -125,6 +139,8 @@ class DynamicOptions:
     contact_stiffness: float = 100.0
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
+    warmup_scale: float = 1e-3
+    warmup_relative_stop: float = 1e-2
     initial_guess: str = "ik"
     max_iterations: int = 300
     time_limit_s: float = 600.0
@@ -147,6 +163,10 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
         if self.relative_stop < 0.0:
             raise SpecError("DynamicOptions", "relative_stop", "must be non-negative (0 turns it off)")
+        if not 0.0 < self.warmup_scale <= 1.0:
+            raise SpecError("DynamicOptions", "warmup_scale", "must be in (0, 1] (1 turns the warm-up off)")
+        if not 0.0 <= self.friction_margin < 1.0:
+            raise SpecError("DynamicOptions", "friction_margin", "must be in [0, 1)")
         if self.threads < 1:
             raise SpecError("DynamicOptions", "threads", "must be at least 1")
         object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))

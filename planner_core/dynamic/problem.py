@@ -70,6 +70,13 @@ class DynamicProblem:
     surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
     pairs_per_node: tuple = ()                       # per node, the (shape, obstacle) index pairs with a barrier
     solver: str = "boxfddp"                          # the solver the problem is built for (box or torque barrier)
+    contact_costs: tuple = ()                        # (CostModelSum, name, weight) of every contact barrier
+
+    def scale_contact_costs(self, factor: float) -> None:
+        """Set every friction, CoP and contact-velocity cost to `factor` × its built weight (the
+        warm-up: see DynamicOptions.warmup_scale)."""
+        for costs, name, weight in self.contact_costs:
+            costs.costs[name].weight = factor * weight
 
 
 def knots_per_segment(kin_plan, options: DynamicOptions) -> tuple[int, ...]:
@@ -171,17 +178,19 @@ class ProblemBuilder:
         self.u_limit = options.torque_limit_fraction * np.asarray(robot.torque_limit, dtype=float)
         self.shapes = robot_shapes(robot) if options.collision and scene.obstacles else ()
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
-        self.collision_pairs = 0
         self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
         self.nodes = build_nodes(kin_plan, options)
         times = np.array([n.t for n in self.nodes])
         self.references = {f: kin_plan.trajectories[f].position(times) for f in FRAMES}
 
     # ---------------------------------------------------------------- costs
-    def _add(self, costs, name, residual, weight, activation=None):
+    def _add(self, costs, name, residual, weight, activation=None, contact=False):
+        """Add a cost; `contact` marks the contact barriers that the warm-up scales (ContactCosts)."""
         cost = (crocoddyl.CostModelResidual(self.state, activation, residual) if activation is not None
                 else crocoddyl.CostModelResidual(self.state, residual))
         costs.addCost(name, cost, weight)
+        if contact:
+            self.contact_costs.append((costs, name, weight))
 
     def _regularisation(self, costs, posture_weight, velocity_weight, nu=None):
         nu = self.nu if nu is None else nu
@@ -209,23 +218,26 @@ class ProblemBuilder:
         for frame in node.contacts:
             surface = planned.contacts[node.segment][frame]
             R = surface_rotation(surface.normal, self.yaw)
-            cone = crocoddyl.FrictionCone(R, self.options.mu(surface.name), self.options.friction_facets, True,
-                                          self.options.min_normal_force)
+            mu = (1.0 - self.options.friction_margin) * self.options.mu(surface.name)
+            cone = crocoddyl.FrictionCone(R, mu, self.options.friction_facets, True,
+                                          self.options.normal_force_margin * self.robot.mass * 9.81)
             self._add(costs, f"friction_{frame}",
                       crocoddyl.ResidualModelContactFrictionCone(self.state, self.contact_ids[frame], cone, self.nu),
-                      self.w.friction * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)))
+                      self.w.friction * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
+                      contact=True)
             # Euler-discretised contacts drift by O(dt · J̇ v): penalise the contact point's velocity
             velocity = crocoddyl.ResidualModelFrameVelocity(self.state, self.contact_ids[frame], pin.Motion.Zero(),
                                                             pin.LOCAL_WORLD_ALIGNED, self.nu)
             weights = np.ones(6) if frame in FEET else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
             self._add(costs, f"contact_velocity_{frame}", velocity, self.w.contact_velocity,
-                      crocoddyl.ActivationModelWeightedQuad(weights))
+                      crocoddyl.ActivationModelWeightedQuad(weights), contact=True)
             if frame in FEET:
                 half = np.asarray(self.robot.sole_half_extents[frame]) * (1.0 - self.options.cop_margin)
                 support = crocoddyl.CoPSupport(R, 2.0 * half)
                 self._add(costs, f"cop_{frame}",
                           crocoddyl.ResidualModelContactCoPPosition(self.state, self.contact_ids[frame], support, self.nu),
-                          self.w.cop * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(support.lb, support.ub)))
+                          self.w.cop * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(support.lb, support.ub)),
+                          contact=True)
 
     def _tracking(self, costs, node: Node, refs: dict, scale: float = 1.0, terminal: bool = False):
         segment = self.kin.sequence.segments[node.segment]
@@ -317,6 +329,7 @@ class ProblemBuilder:
         self.boxes = {f: box for f, box in boxes.items() if box is not None}
         if pairs_per_node is None:
             pairs_per_node = self.pairs_at(collision_configurations)
+        self.collision_pairs, self.contact_costs = 0, []
         running, terminal = [], None
         for index, node in enumerate(nodes):
             self._index = index
@@ -364,7 +377,7 @@ class ProblemBuilder:
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
                               planned_frame_ids=dict(self.robot.frame_ids), collision_pairs=self.collision_pairs,
                               surfaces=surfaces, pairs_per_node=tuple(tuple(p) for p in pairs_per_node),
-                              solver=self.options.solver)
+                              solver=self.options.solver, contact_costs=tuple(self.contact_costs))
 
     def pairs_at(self, configurations, within: float | None = None) -> list[list]:
         """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import crocoddyl
@@ -94,6 +94,11 @@ class SolveOutcome:
     history: tuple
     seconds: float
 
+    def then(self, more: "SolveOutcome") -> "SolveOutcome":
+        """This solve continued by `more` (which started from its iterate)."""
+        return SolveOutcome(more.status, more.xs, more.us, self.iterations + more.iterations, more.cost, more.gap,
+                            self.history + more.history, self.seconds + more.seconds)
+
 
 def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
                deadline: float | None = None, offset: int = 0) -> SolveOutcome:
@@ -129,3 +134,24 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
         raise SolverError("dynamic", type(solver).__name__, f"non-finite iterate ({status})")
     iterations = len(monitor.history)
     return SolveOutcome(status, xs, us, iterations, cost, gap, tuple(monitor.history), time.perf_counter() - start)
+
+
+def run_with_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
+                    deadline: float | None = None, offset: int = 0) -> SolveOutcome:
+    """`run_solver` from a guess, preceded by the warm-up (DynamicOptions.warmup_scale): the contact
+    barriers scaled down until feasible and nearly stationary, then the full problem from there, all
+    within options.max_iterations. A solve stopped during the warm-up reports the full problem's cost."""
+    if options.warmup_scale >= 1.0 or not dp.contact_costs:
+        return run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
+    dp.scale_contact_costs(options.warmup_scale)
+    try:
+        warm = run_solver(dp, xs0, us0, replace(options, relative_stop=options.warmup_relative_stop), progress, cancel,
+                          deadline, offset)
+    finally:
+        dp.scale_contact_costs(1.0)
+    remaining = options.max_iterations - warm.iterations
+    if warm.status in ("cancelled", "time_limit") or remaining < 1:
+        status = "max_iterations" if warm.status in ("converged", "stalled") else warm.status
+        return replace(warm, status=status, cost=float(dp.problem.calc(warm.xs, warm.us)))
+    return warm.then(run_solver(dp, warm.xs, warm.us, replace(options, max_iterations=remaining), progress, cancel,
+                                deadline, offset + warm.iterations))
