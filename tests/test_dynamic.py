@@ -213,38 +213,44 @@ def test_relative_stop_ends_at_a_feasible_iterate(setup, solved):
 
 def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     """The warm-up solves with the friction, CoP and contact-velocity weights scaled, then the full
-    problem from its iterate: the weights are the built ones afterwards, the iterations add up, and the
-    result is the full problem's (its cost recomputed with the built weights)."""
+    problem goes on from its iterate: the weights are the built ones afterwards, the iterations add up,
+    and the cost reported is the full problem's, also when the budget ends inside the warm-up."""
+    from planner_core.dynamic import solve_with_pair_refinement
     from planner_core.dynamic.initial import ik_guess
     from planner_core.dynamic.problem import ProblemBuilder
-    from planner_core.dynamic.solve import run_with_warmup
 
     robot, scene, kin = setup
-    dp = ProblemBuilder(kin, robot, scene, OPTIONS).build()
+    options = replace(OPTIONS, collision_rounds=0)
+    builder = ProblemBuilder(kin, robot, scene, options)
+    dp = builder.build()
     xs0, us0 = ik_guess(dp, robot)
     names = {name.rsplit("_", 1)[0] for _, name, _ in dp.contact_costs}
     assert names == {"friction", "cop", "contact_velocity"}
     built = [costs.costs[name].weight for costs, name, _ in dp.contact_costs]
-    outcome = run_with_warmup(dp, xs0, us0, OPTIONS)
+
+    def solve(**changes):
+        return solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), replace(options, **changes), None, None,
+                                          float("inf"), 0)[1]
+
+    outcome = solve()
     assert [costs.costs[name].weight for costs, name, _ in dp.contact_costs] == built
     assert outcome.status == "converged" and outcome.iterations == len(outcome.history)
     assert outcome.cost == pytest.approx(dp.problem.calc(outcome.xs, outcome.us), rel=1e-9)
-    stopped = run_with_warmup(dp, xs0, us0, replace(OPTIONS, max_iterations=2))   # ends inside the warm-up
+    stopped = solve(max_iterations=2)                                  # ends inside the warm-up
     assert stopped.status == "max_iterations" and stopped.iterations == 2
     assert stopped.cost == pytest.approx(dp.problem.calc(stopped.xs, stopped.us), rel=1e-9)
-    without = run_with_warmup(dp, xs0, us0, replace(OPTIONS, warmup_scale=1.0))
-    assert outcome.iterations < without.iterations                     # 30 against 44 here
+    assert outcome.iterations < solve(warmup_scale=1.0).iterations      # 30 against 44 here
     with pytest.raises(SpecError, match="warmup_scale"):
         DynamicOptions(warmup_scale=0.0)
 
 
 def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
-    """Started with no collision pairs at all, the refinement re-chooses them at the solution and
-    continues: the final problem has a barrier on every pair within the activation distance there."""
+    """Started with no collision pairs at all, the refinement re-chooses them at the warm-up's iterate
+    and continues: the final problem has a barrier on every pair within the activation distance there."""
     from planner_core.dynamic import solve_with_pair_refinement
     from planner_core.dynamic.initial import ik_configurations, ik_guess
     from planner_core.dynamic.problem import ProblemBuilder
-    from planner_core.dynamic.solve import run_with_warmup
+    from planner_core.dynamic.solve import run_warmup
 
     robot, scene, kin = setup
     options = replace(OPTIONS, collision_rounds=1, collision_margin=0.1)   # every near pair counts as violated
@@ -253,7 +259,7 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
     xs0, us0 = ik_guess(dp, robot, configurations)
     final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
-    first = run_with_warmup(dp, xs0, us0, options)   # the refinement's first solve, deterministic
+    first = run_warmup(dp, xs0, us0, options)        # the refinement's first solve, deterministic
     expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
     assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0
     assert all(set(e) <= set(f) for e, f in zip(expected, final.pairs_per_node))
@@ -266,13 +272,15 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
 def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
     import planner_core.dynamic as stage
 
-    real = stage.run_with_warmup
+    real = stage.solve_with_pair_refinement
 
-    def boxfddp_stalls(dp, xs0, us0, options, *args, **kwargs):
-        outcome = real(dp, xs0, us0, replace(options, max_iterations=1) if dp.solver == "boxfddp" else options, *args, **kwargs)
-        return replace(outcome, status="stalled") if dp.solver == "boxfddp" else outcome
+    def boxfddp_stalls(builder, start, options, *args):
+        if builder.options.solver != "boxfddp":
+            return real(builder, start, options, *args)
+        dp, outcome = real(builder, start, replace(options, max_iterations=1), *args)
+        return dp, replace(outcome, status="stalled")
 
-    monkeypatch.setattr(stage, "run_with_warmup", boxfddp_stalls)
+    monkeypatch.setattr(stage, "solve_with_pair_refinement", boxfddp_stalls)
     robot, scene, kin = setup
     plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, max_iterations=10))
     assert plan.report.solver == "fddp"

@@ -27,7 +27,7 @@ from .initial import ik_configurations, ik_guess, static_guess
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .problem import ProblemBuilder
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
-from .solve import Progress, SolveOutcome, is_cancelled, run_solver, run_with_warmup, set_openmp_threads
+from .solve import Progress, SolveOutcome, is_cancelled, run_solver, run_warmup, set_openmp_threads
 
 __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "ContactSpan",
            "FrameTracking", "DEFAULT_FRICTION"]
@@ -37,29 +37,44 @@ _RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "ca
 
 def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicOptions, progress, cancel,
                                deadline: float, offset: int):
-    """Solve the problem `start()` gives from its guess, (dp, xs0, us0), with the warm-up; then, up to
-    options.collision_rounds times: if the solution brings a pair that has no barrier within
-    collision_margin (the pairs were chosen at the guess's configurations, which can be far from where
-    the links went), add every pair within collision_activation of the solution, rebuild, and continue
-    from the solution within the same iteration budget and deadline. Returns the last problem and the
+    """Solve the problem `start()` gives from its guess, (dp, xs0, us0): the warm-up first (unless
+    warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
+    guess's configurations, which can be far from where the links go: after the warm-up, and then up to
+    options.collision_rounds times after a solve, if the iterate brings a pair that has no barrier
+    within collision_margin, add every pair within collision_activation of it, rebuild, and continue
+    from the iterate, within the same iteration budget and deadline. Returns the last problem and the
     combined outcome. The first problem comes from `start` so that nothing outside holds it: it is
     freed before the next one is built (see plan_dynamic)."""
     dp, xs0, us0 = start()
-    outcome = run_with_warmup(dp, xs0, us0, options, progress, cancel, deadline, offset)
-    for _ in range(options.collision_rounds):
+    warmup = options.warmup_scale < 1.0 and bool(dp.contact_costs)
+    outcome = (run_warmup if warmup else run_solver)(dp, xs0, us0, options, progress, cancel, deadline, offset)
+    full_solves = 0 if warmup else 1
+    for _ in range(options.collision_rounds + (1 if warmup else 0)):
         remaining = options.max_iterations - outcome.iterations
         if outcome.status in ("cancelled", "time_limit") or remaining < 1:
             break
-        configurations = [x[: dp.model.nq] for x in outcome.xs]
-        violated = builder.pairs_at(configurations, within=options.collision_margin)
-        if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
+        merged = _pairs_near(builder, dp, outcome.xs, options) if options.collision_rounds > 0 else None
+        if merged is None and full_solves > 0:
             break
-        merged = [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
-        dp = None   # free the solved problem before building the next one (see plan_dynamic)
-        dp = builder.build(pairs_per_node=merged)
+        if merged is not None:
+            dp = None   # free the solved problem before building the next one (see plan_dynamic)
+            dp = builder.build(pairs_per_node=merged)
         outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress,
                                           cancel, deadline, offset + outcome.iterations))
+        full_solves += 1
+    if full_solves == 0 and outcome.status in ("converged", "stalled"):   # the budget ended with the warm-up
+        outcome = replace(outcome, status="max_iterations")
     return dp, outcome
+
+
+def _pairs_near(builder: ProblemBuilder, dp, xs, options: DynamicOptions) -> list | None:
+    """The problem's pairs plus every pair within collision_activation at the iterate `xs`, or None
+    when every pair within collision_margin there already has a barrier."""
+    configurations = [x[: dp.model.nq] for x in xs]
+    violated = builder.pairs_at(configurations, within=options.collision_margin)
+    if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
+        return None
+    return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
 
 
 def _preference(outcome: SolveOutcome) -> tuple[int, float]:

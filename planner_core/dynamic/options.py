@@ -101,7 +101,8 @@ class DynamicOptions:
             warmup_relative_stop × cost; the full problem then goes on from there (1 turns it off).
             The guess's contact forces lie far outside the cones (friction is 98 % of its cost on G1),
             and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
-            the warm-up reaches a feasible iterate in ~20 (measured on the knee-knocker).
+            the warm-up reaches a feasible iterate in ~20 (measured on the knee-knocker). The collision
+            pairs are re-chosen at the warm-up's iterate (see collision_rounds).
     max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
             limit is checked after every iteration.
     threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).

@@ -136,22 +136,16 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
     return SolveOutcome(status, xs, us, iterations, cost, gap, tuple(monitor.history), time.perf_counter() - start)
 
 
-def run_with_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
-                    deadline: float | None = None, offset: int = 0) -> SolveOutcome:
-    """`run_solver` from a guess, preceded by the warm-up (DynamicOptions.warmup_scale): the contact
-    barriers scaled down until feasible and nearly stationary, then the full problem from there, all
-    within options.max_iterations. A solve stopped during the warm-up reports the full problem's cost."""
-    if options.warmup_scale >= 1.0 or not dp.contact_costs:
-        return run_solver(dp, xs0, us0, options, progress, cancel, deadline, offset)
+
+def run_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=None, deadline: float | None = None,
+               offset: int = 0) -> SolveOutcome:
+    """The warm-up (DynamicOptions.warmup_scale): `run_solver` with the contact barriers scaled down,
+    until feasible with an expected improvement below warmup_relative_stop × cost. The weights are the
+    built ones again afterwards, and the outcome's cost is the full problem's at its iterate."""
     dp.scale_contact_costs(options.warmup_scale)
     try:
         warm = run_solver(dp, xs0, us0, replace(options, relative_stop=options.warmup_relative_stop), progress, cancel,
                           deadline, offset)
     finally:
         dp.scale_contact_costs(1.0)
-    remaining = options.max_iterations - warm.iterations
-    if warm.status in ("cancelled", "time_limit") or remaining < 1:
-        status = "max_iterations" if warm.status in ("converged", "stalled") else warm.status
-        return replace(warm, status=status, cost=float(dp.problem.calc(warm.xs, warm.us)))
-    return warm.then(run_solver(dp, warm.xs, warm.us, replace(options, max_iterations=remaining), progress, cancel,
-                                deadline, offset + warm.iterations))
+    return replace(warm, cost=float(dp.problem.calc(warm.xs, warm.us)))
