@@ -3,7 +3,9 @@ time, for the dynamic stage's warm start and for drawing the kinematic guide.
 
 Damped Gauss-Newton on Pinocchio frame Jacobians (world-aligned): every planned frame towards its
 reference position (weights below; contact frames count three times), torso and feet kept at their
-standing orientation, a small pull towards the standing posture, joints clipped to their limits.
+standing orientation, a small pull towards the standing posture, joints clipped to their limits (or
+to tighter bounds per call: the dynamic stage's guess keeps inside its barriers' bounds and its
+joint speeds below their limits).
 """
 
 from __future__ import annotations
@@ -41,9 +43,12 @@ class FrameFollower:
         self.lower = robot.position_lower
         self.upper = robot.position_upper
 
-    def solve(self, q: np.ndarray, references: Mapping[str, np.ndarray], contacts=(), iterations: int = IK_ITERATIONS) -> np.ndarray:
-        """The configuration near `q` whose planned frames best reach `references` (world m)."""
+    def solve(self, q: np.ndarray, references: Mapping[str, np.ndarray], contacts=(), iterations: int = IK_ITERATIONS,
+              bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """The configuration near `q` whose planned frames best reach `references` (world m), its
+        joints within `bounds` (lower, upper; rad; default: the joint limits)."""
         model, data, robot = self.model, self.data, self.robot
+        lower, upper = (self.lower, self.upper) if bounds is None else bounds
         q = np.array(q, dtype=float)
         for _ in range(iterations):
             pin.forwardKinematics(model, data, q)
@@ -69,19 +74,26 @@ class FrameFollower:
             if step > IK_MAX_STEP:
                 dq *= IK_MAX_STEP / step
             q = pin.integrate(model, q, dq)
-            q[7:] = np.clip(q[7:], self.lower, self.upper)
+            q[7:] = np.clip(q[7:], lower, upper)
             if np.linalg.norm(dq) < 1e-6:
                 break
         return q
 
-    def follow(self, q_start: np.ndarray, references: Mapping[str, np.ndarray], contacts: Sequence = ()) -> np.ndarray:
+    def follow(self, q_start: np.ndarray, references: Mapping[str, np.ndarray], contacts: Sequence = (),
+               bounds: tuple[np.ndarray, np.ndarray] | None = None, max_change: np.ndarray | None = None) -> np.ndarray:
         """One configuration per knot (knots × nq): references[f] is (knots × 3); contacts[k] the
-        frames in contact at knot k; each knot warm-starts from the previous one."""
+        frames in contact at knot k; each knot warm-starts from the previous one. Joints stay within
+        `bounds` (default: the limits) and, with `max_change` (knots × joints, rad), within
+        max_change[k] of the previous knot's (q_start's for knot 0)."""
         count = len(next(iter(references.values())))
         out = np.zeros((count, self.model.nq))
         q = np.array(q_start, dtype=float)
+        lower, upper = (self.lower, self.upper) if bounds is None else bounds
         for k in range(count):
-            q = self.solve(q, {f: references[f][k] for f in FRAMES}, contacts[k] if len(contacts) else ())
+            near = (lower, upper)
+            if max_change is not None:   # never empty: q lies within the bounds already
+                near = (np.maximum(lower, q[7:] - max_change[k]), np.minimum(upper, q[7:] + max_change[k]))
+            q = self.solve(q, {f: references[f][k] for f in FRAMES}, contacts[k] if len(contacts) else (), bounds=near)
             out[k] = q
         return out
 

@@ -216,14 +216,14 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     problem goes on from its iterate: the weights are the built ones afterwards, the iterations add up,
     and the cost reported is the full problem's, also when the budget ends inside the warm-up."""
     from planner_core.dynamic import solve_with_pair_refinement
-    from planner_core.dynamic.initial import ik_guess
+    from planner_core.dynamic.initial import ik_configurations, ik_guess
     from planner_core.dynamic.problem import ProblemBuilder
 
     robot, scene, kin = setup
     options = replace(OPTIONS, collision_rounds=0)
     builder = ProblemBuilder(kin, robot, scene, options)
     dp = builder.build()
-    xs0, us0 = ik_guess(dp, robot)
+    xs0, us0 = ik_guess(dp, ik_configurations(builder, robot))
     names = {name.rsplit("_", 1)[0] for _, name, _ in dp.contact_costs}
     assert names == {"friction", "cop", "contact_velocity"}
     built = [costs.costs[name].weight for costs, name, _ in dp.contact_costs]
@@ -257,7 +257,7 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     builder = ProblemBuilder(kin, robot, scene, options)
     configurations = ik_configurations(builder, robot)
     dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
-    xs0, us0 = ik_guess(dp, robot, configurations)
+    xs0, us0 = ik_guess(dp, configurations)
     final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
     first = run_warmup(dp, xs0, us0, options)        # the refinement's first solve, deterministic
     expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
@@ -286,6 +286,37 @@ def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
     assert plan.report.solver == "fddp"
     assert set(plan.report.guesses) == {"ik/boxfddp", "ik/fddp"}
     assert plan.report.guesses["ik/boxfddp"]["status"] == "stalled"
+
+
+def test_unstable_contact_gains_are_refused(setup):
+    """The Baumgarte stability test agrees with the spectral radius of the discretised contact error
+    dynamics, and a plan whose knots are too far apart for the gains is refused before any solve."""
+    from planner_core.dynamic.problem import check_contact_gains
+
+    rng = np.random.default_rng(3)
+    decided = 0
+    for kd, kp, dt in zip(rng.uniform(0, 80, 400), rng.uniform(0, 800, 400), rng.uniform(0.01, 0.12, 400)):
+        step = np.array([[1 - kp * dt**2, dt * (1 - kd * dt)], [-kp * dt, 1 - kd * dt]])
+        radius = max(abs(np.linalg.eigvals(step)))
+        if abs(radius - 1.0) < 1e-3:
+            continue                                          # too close to the boundary to call
+        options = replace(OPTIONS, contact_damping=float(kd), contact_stiffness=float(kp))
+        try:
+            check_contact_gains(options, float(dt), 0)
+            stable = True
+        except SpecError:
+            stable = False
+        assert stable == (radius < 1.0), (kd, kp, dt, radius)
+        decided += 1
+    assert decided > 350
+    robot, scene, kin = setup
+    with pytest.raises(SpecError) as error:
+        plan_dynamic(kin, robot, scene, replace(OPTIONS, dt=0.08))           # kd·dt = 2.4
+    assert error.value.field == "contact_damping" and "segment 1" in str(error.value)
+    with pytest.raises(SpecError) as error:
+        build_nodes(kin, replace(OPTIONS, contact_stiffness=500.0))         # kp·dt² = 1.25 >= 4 - 3
+    assert error.value.field == "contact_stiffness"
+    assert build_nodes(kin, replace(OPTIONS, dt=0.08, contact_damping=20.0, contact_stiffness=44.0))
 
 
 def test_bad_options_name_the_field():
@@ -396,7 +427,8 @@ def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
 
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
-    problem = build_problem(kin, robot, scene, DynamicOptions(knots=(4, 4, 4, 4, 4), initial_guess="static"))
+    coarse = DynamicOptions(knots=(4, 4, 4, 4, 4), initial_guess="static", contact_damping=1.0, contact_stiffness=1.0)
+    problem = build_problem(kin, robot, scene, coarse)   # 0.75 s knots: gains stable there (check_contact_gains)
     times = np.array([n.t for n in problem.nodes])
     checked = 0
     for index, (node, model) in enumerate(zip(problem.nodes, problem.problem.runningModels)):

@@ -109,7 +109,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
         begin = time.perf_counter()
         dp = builders[solver].build(collision_configurations=configurations)
         build_seconds += time.perf_counter() - begin
-        xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, robot, configurations)
+        xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, configurations)
         return dp, xs0, us0
 
     guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)

@@ -3,9 +3,12 @@
 static: the paper's: every state is the standing pose at rest, every control the torques that hold it
         against gravity with the node's contacts (Crocoddyl's quasiStatic).
 ik:     every node's configuration solves the inverse kinematics of the Bézier references at its time
-        (planner_core.ik, warm-started from the previous node); velocities from finite differences
-        consistent with the symplectic Euler integrator (v_{k+1} = (q_{k+1} ⊖ q_k) / dt_k); controls
-        quasi-static at each state.
+        (planner_core.ik, warm-started from the previous node), its joints inside the bounds of the
+        joint-limit barrier and changing by at most the barrier's speed bound × dt from the previous
+        node; velocities from finite differences consistent with the symplectic Euler integrator
+        (v_{k+1} = (q_{k+1} ⊖ q_k) / dt_k); controls quasi-static at each state. Unbounded, the IK
+        guess of the ergoCub crossing moved a shoulder at 25 rad/s and held 17 joints at their
+        limits, and the limit barrier was 4.2e6 of its cost (measured).
 """
 
 from __future__ import annotations
@@ -15,11 +18,15 @@ import pinocchio as pin
 
 from ..ik import FrameFollower
 
-def ik_configurations(dp, robot) -> np.ndarray:
-    """One configuration per node (len(nodes) × nq) following the references (planner_core.ik);
-    `dp` is a DynamicProblem or a ProblemBuilder (nodes, model, x0, references)."""
-    follower = FrameFollower(robot, dp.model, dp.x0[:dp.model.nq])
-    return follower.follow(dp.x0[:dp.model.nq], dp.references, [node.contacts for node in dp.nodes])
+def ik_configurations(builder, robot) -> np.ndarray:
+    """One configuration per node (len(nodes) × nq) following the references (planner_core.ik),
+    within the joint bounds and speeds of the builder's limit barrier (ProblemBuilder.joint_bounds)."""
+    lower, upper, speed = builder.joint_bounds()
+    steps = np.array([0.0] + [node.dt if node.kind == "running" else 0.0 for node in builder.nodes[:-1]])
+    q0 = builder.x0[:builder.model.nq]
+    follower = FrameFollower(robot, builder.model, q0)
+    return follower.follow(q0, builder.references, [node.contacts for node in builder.nodes], bounds=(lower, upper),
+                           max_change=steps[:, None] * speed[None, :])
 
 
 def states_from_configurations(dp, configurations: np.ndarray) -> list[np.ndarray]:
@@ -46,8 +53,8 @@ def static_guess(dp) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return xs, us
 
 
-def ik_guess(dp, robot, configurations: np.ndarray | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    configurations = ik_configurations(dp, robot) if configurations is None else configurations
+def ik_guess(dp, configurations: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """States from `configurations` (ik_configurations) and quasi-static controls."""
     xs = states_from_configurations(dp, configurations)
     us = list(dp.problem.quasiStatic(xs[:-1]))
     return xs, us

@@ -84,7 +84,11 @@ class DynamicOptions:
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
             Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
             The value is recorded in the plan and the verification uses the same model.
-    contact_damping: Baumgarte velocity gain (1/s) of the contact models.
+    contact_damping: Baumgarte velocity gain (1/s) of the contact models. With contact_stiffness it must
+            keep the Euler-discretised contact stable at every segment's knot spacing dt:
+            contact_damping·dt < 2 and contact_stiffness·dt² < 4 - 2 contact_damping·dt (a SpecError
+            otherwise; at dt 0.08 the defaults break the first and FDDP stalled at once). For coarser
+            knots scale the gains: at dt 0.06, 20 and 44 (measured: G1 converges, every check passes).
     contact_stiffness: Baumgarte position gain (1/s²) towards the planned contact placement. With 0 the
             Euler-discretised contacts drifted: on the G1 crossing a stance sole moved 2 cm and sank
             1.4 cm into the floor, on Valkyrie 7.7 cm and 4.7 cm, each within the 1 cm/s slip bar.

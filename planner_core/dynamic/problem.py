@@ -100,11 +100,29 @@ def build_nodes(kin_plan, options: DynamicOptions) -> tuple[Node, ...]:
             if set(contacts) - previous:
                 nodes.append(Node("impulse", j, float(times[j]), 0.0, contacts))
         dt = (times[j + 1] - times[j]) / count
+        if contacts:
+            check_contact_gains(options, dt, j)
         for k in range(count):
             nodes.append(Node("running", j, float(times[j] + k * dt), float(dt), contacts))
     last = len(counts) - 1
     nodes.append(Node("terminal", last, float(times[-1]), 0.0, tuple(f for f in FRAMES if f in planned.contacts[last])))
     return tuple(nodes)
+
+
+def check_contact_gains(options: DynamicOptions, dt: float, segment: int) -> None:
+    """Raise SpecError unless the Baumgarte contact gains are stable at knot spacing `dt` (s).
+
+    Under the symplectic Euler step the contact error e and its rate v follow
+    v' = (1 - kd dt) v - kp dt e, e' = e + dt v': stable iff kd dt < 2 and kp dt² < 4 - 2 kd dt.
+    Beyond that FDDP stalls at once (measured at dt 0.08 s with the default gains)."""
+    kd, kp = options.contact_damping, options.contact_stiffness
+    if kd * dt < 2.0 and kp * dt**2 < 4.0 - 2.0 * kd * dt:
+        return
+    field = "contact_damping" if kd * dt >= 2.0 else "contact_stiffness"
+    raise SpecError("DynamicOptions", field,
+                    f"segment {segment + 1}: knots {dt:.3f} s apart with contact_damping {kd:g} /s and contact_stiffness "
+                    f"{kp:g} /s² make the discretised contacts unstable (needs kd·dt < 2 and kp·dt² < 4 - 2 kd·dt): "
+                    "use more knots or lower gains")
 
 
 def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
@@ -199,14 +217,19 @@ class ProblemBuilder:
         self._add(costs, "posture", crocoddyl.ResidualModelState(self.state, self.q_posture, nu), posture_weight,
                   crocoddyl.ActivationModelWeightedQuad(weights**2))
 
-    def _limits(self, costs):
-        nv = self.model.nv
+    def joint_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joint-limit barrier's bounds: lower and upper positions (rad; joint_limit_margin inside
+        the limits, but never excluding the standing pose: Valkyrie stands with its neck at a limit)
+        and speeds (rad/s; velocity_limit_fraction of the limits)."""
         margin = self.options.joint_limit_margin
-        vmax = self.options.velocity_limit_fraction * np.asarray(self.robot.velocity_limit)
-        # the margin never excludes the standing pose (Valkyrie stands with its neck at a limit)
         standing = self.x0[7: self.model.nq]
         lower = np.minimum(self.robot.position_lower + margin, standing)
         upper = np.maximum(self.robot.position_upper - margin, standing)
+        return lower, upper, self.options.velocity_limit_fraction * np.asarray(self.robot.velocity_limit)
+
+    def _limits(self, costs):
+        nv = self.model.nv
+        lower, upper, vmax = self.joint_bounds()
         lb = np.concatenate([np.full(6, -BIG), lower, np.full(6, -BIG), -vmax])
         ub = np.concatenate([np.full(6, BIG), upper, np.full(6, BIG), vmax])
         xref = np.concatenate([pin.neutral(self.model), np.zeros(nv)])
