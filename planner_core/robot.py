@@ -24,6 +24,7 @@ from __future__ import annotations
 import difflib
 import fnmatch
 import hashlib
+import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -82,7 +83,8 @@ class Robot:
     velocity (rad/s), torque (N·m). `sole_offset[f]` runs from foot frame f to the centre of its sole
     patch (m, world axes of `q0`); `sole_half_extents[f]` are the patch's half length (x) and half width
     (y) in the foot's axes. `clearance[f]` is the radius (m) of the link around planned frame f.
-    `source_digest` is the SHA-256 of the profile and model files as loaded (it keys derived caches).
+    `source_digest` is the SHA-256 of the parsed profile (not its comments, nor `[dynamic_weights]`) and of
+    the model files as loaded: it keys derived caches.
     """
 
     name: str
@@ -206,7 +208,7 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         name=root.string("name", path.stem),
         profile_path=path,
         model_files=files,
-        source_digest=_source_digest(path, files),
+        source_digest=_source_digest(root.table, files),
         model=model,
         collision_model=collision,
         visual_model=visual,
@@ -227,9 +229,16 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
     )
 
 
-def _source_digest(path: Path, model_files: tuple[Path, ...]) -> str:
-    digest = hashlib.sha256()
-    for item in (path, *model_files):
+#: Profile tables that no derived cache depends on: tuning them keeps the reach polytopes.
+_NOT_DIGESTED = ("dynamic_weights",)
+
+
+def _source_digest(profile: Mapping, model_files: tuple[Path, ...]) -> str:
+    """SHA-256 of the parsed profile (without its comments and the tables in _NOT_DIGESTED) and of the
+    model files' bytes."""
+    kept = {key: value for key, value in profile.items() if key not in _NOT_DIGESTED}
+    digest = hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode())
+    for item in model_files:
         digest.update(Path(item).read_bytes())
     return digest.hexdigest()
 
