@@ -67,6 +67,7 @@ def test_solve_meets_the_bars(setup, solved):
     plan, _ = solved
     report = plan.report
     assert report.status == "converged" and report.converged
+    assert 0 < report.warmup_iterations < report.iterations
     # solver "auto": BoxFDDP converged, so FDDP was never tried
     assert report.solver == "boxfddp" and set(report.guesses) == {"ik/boxfddp"}
     assert report.gap < 1e-6
@@ -235,9 +236,10 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     outcome = solve()
     assert [costs.costs[name].weight for costs, name, _ in dp.contact_costs] == built
     assert outcome.status == "converged" and outcome.iterations == len(outcome.history)
+    assert 0 < outcome.warmup < outcome.iterations
     assert outcome.cost == pytest.approx(dp.problem.calc(outcome.xs, outcome.us), rel=1e-9)
     stopped = solve(max_iterations=2)                                  # ends inside the warm-up
-    assert stopped.status == "max_iterations" and stopped.iterations == 2
+    assert stopped.status == "max_iterations" and stopped.iterations == stopped.warmup == 2
     assert stopped.cost == pytest.approx(dp.problem.calc(stopped.xs, stopped.us), rel=1e-9)
     assert outcome.iterations < solve(warmup_scale=1.0).iterations      # 30 against 44 here
     with pytest.raises(SpecError, match="warmup_scale"):

@@ -134,7 +134,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     numbers = measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, spans)
     report = DynamicReport(
         status=best.status, converged=best.status == "converged", iterations=best.iterations, cost=best.cost,
-        gap=best.gap, initial_guess=chosen[0], solver=chosen[1],
+        gap=best.gap, initial_guess=chosen[0], solver=chosen[1], warmup_iterations=best.warmup,
         guesses=MappingProxyType({f"{g}/{solver}": MappingProxyType({"status": o.status, "iterations": o.iterations,
                                                                      "cost": o.cost, "seconds": o.seconds})
                                   for (g, solver), o in outcomes.items()}),

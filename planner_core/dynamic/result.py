@@ -91,6 +91,7 @@ class DynamicReport:
     ends_on_both_feet: bool
     collision_pairs: int
     solver: str = "boxfddp"    # the solver of the kept solve (older plan files have no field: BoxFDDP)
+    warmup_iterations: int = 0  # of `iterations`, those of the warm-up (older plan files: none)
 
     def to_json_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -111,7 +112,8 @@ class DynamicReport:
 
     def summary_rows(self) -> list[tuple[str, str]]:
         return [
-            ("status", f"{self.status} ({self.iterations} it, guess {self.initial_guess})"),
+            ("status", f"{self.status} ({self.iterations} it, {self.warmup_iterations} of them warm-up, "
+                       f"guess {self.initial_guess})"),
             ("cost / gap", f"{self.cost:.4g} / {self.gap:.1e}"),
             ("solve time", f"{self.solve_seconds:.2f} s (+{self.build_seconds:.2f} s build)"),
             ("max |tau|/limit", f"{self.max_torque_ratio:.3f}"),

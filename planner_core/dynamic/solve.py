@@ -93,11 +93,12 @@ class SolveOutcome:
     gap: float
     history: tuple
     seconds: float
+    warmup: int = 0      # of the iterations, those of the warm-up (run_warmup)
 
     def then(self, more: "SolveOutcome") -> "SolveOutcome":
         """This solve continued by `more` (which started from its iterate)."""
         return SolveOutcome(more.status, more.xs, more.us, self.iterations + more.iterations, more.cost, more.gap,
-                            self.history + more.history, self.seconds + more.seconds)
+                            self.history + more.history, self.seconds + more.seconds, self.warmup + more.warmup)
 
 
 def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
@@ -148,4 +149,4 @@ def run_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
                           deadline, offset)
     finally:
         dp.scale_contact_costs(1.0)
-    return replace(warm, cost=float(dp.problem.calc(warm.xs, warm.us)))
+    return replace(warm, cost=float(dp.problem.calc(warm.xs, warm.us)), warmup=warm.iterations)
