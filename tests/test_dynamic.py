@@ -205,7 +205,7 @@ def test_relative_stop_ends_at_a_feasible_iterate(setup, solved):
     robot, scene, kin = setup
     plan, history = solved
     strict = plan_dynamic(kin, robot, scene, replace(OPTIONS, relative_stop=0.0))
-    assert plan.report.iterations < strict.report.iterations          # 30 against 38 here
+    assert plan.report.iterations < strict.report.iterations          # 34 against 43 here
     assert history[-1][2] <= 1e-9
     assert plan.report.cost <= 1.01 * strict.report.cost
     with pytest.raises(SpecError, match="relative_stop"):
@@ -241,9 +241,29 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     stopped = solve(max_iterations=2)                                  # ends inside the warm-up
     assert stopped.status == "max_iterations" and stopped.iterations == stopped.warmup == 2
     assert stopped.cost == pytest.approx(dp.problem.calc(stopped.xs, stopped.us), rel=1e-9)
-    assert outcome.iterations < solve(warmup_scale=1.0).iterations      # 30 against 44 here
+    assert outcome.iterations < solve(warmup_scale=1.0).iterations      # 30 against 49 here
     with pytest.raises(SpecError, match="warmup_scale"):
         DynamicOptions(warmup_scale=0.0)
+
+
+def test_plateau_stops_where_the_cost_no_longer_falls():
+    """The relative stop at a feasible iterate: the expected improvement, or the cost's fall over the
+    last `window` iterations from a feasible iterate, below relative_stop × cost."""
+    from planner_core.dynamic.solve import _Monitor
+
+    monitor = _Monitor(None, None, float("inf"), relative_stop=1e-3, window=3)
+    monitor.history = [(1, 1010.0, 0.0), (2, 1005.0, 0.0), (3, 1002.0, 0.0), (4, 1000.5, 0.0)]
+    assert not monitor._stationary(expected=10.0)          # fell 9.5 over 3 iterations: above 1.0005
+    assert monitor._stationary(expected=0.5)               # expected improvement below 1e-3 × cost
+    monitor.history[-1] = (4, 1009.5, 0.0)
+    assert monitor._stationary(expected=10.0)              # fell 0.5 over 3 iterations
+    monitor.history[0] = (1, 1010.0, 1e-3)
+    assert not monitor._stationary(expected=10.0)          # the window starts at an infeasible iterate
+    off = _Monitor(None, None, float("inf"), relative_stop=1e-3, window=0)
+    off.history = [(1, 1010.0, 0.0), (2, 1009.8, 0.0), (3, 1009.7, 0.0), (4, 1009.6, 0.0)]
+    assert not off._stationary(expected=10.0)              # window 0: only the expected improvement counts
+    with pytest.raises(SpecError, match="plateau_window"):
+        DynamicOptions(plateau_window=-1)
 
 
 def test_pair_refinement_adds_the_pairs_near_the_solution(setup):

@@ -115,6 +115,11 @@ class DynamicOptions:
             expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
             the absolute 1e-5 went on from iteration ~100 to 168, lowering the cost by 0.5 % and
             changing no check of the verification (measured), at 0.5 s per iteration.
+    plateau_window: also stop, converged, at a feasible iterate whose cost fell by less than
+            relative_stop × cost over the last plateau_window iterations (from a feasible iterate; 0
+            turns it off). On the ergoCub crossing the expected improvement stayed above the relative
+            test for 60 iterations while the cost fell 0.8 %; with a window of 10 it stops after 134
+            iterations instead of 170, every check still passing (G1 and Valkyrie: unchanged, measured).
     solver: "boxfddp" (torque bounds as control box), "fddp" (torque limits as a barrier at
             torque_barrier_fraction of them), or "auto" (the default): BoxFDDP, then FDDP from the
             same guess when BoxFDDP stalls. Measured on the knee-knocker: BoxFDDP passes every
@@ -152,6 +157,7 @@ class DynamicOptions:
     threads: int = 1
     stop_threshold: float = 1e-5
     relative_stop: float = 1e-3
+    plateau_window: int = 10
     solver: str = "auto"
     weights: DynamicWeights = field(default_factory=DynamicWeights)
 
@@ -166,6 +172,8 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
         if self.collision_rounds < 0:
             raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
+        if self.plateau_window < 0:
+            raise SpecError("DynamicOptions", "plateau_window", "must be non-negative (0 turns it off)")
         if self.relative_stop < 0.0:
             raise SpecError("DynamicOptions", "relative_stop", "must be non-negative (0 turns it off)")
         if not 0.0 < self.warmup_scale <= 1.0:

@@ -3,7 +3,8 @@ stopping test.
 
 Crocoddyl calls `_Monitor` (a CallbackAbstract) once per iteration. It reports (iteration, cost,
 feasibility gap) to `progress`, and when `cancel()` (or `cancel.is_set()`) turns true, the time limit
-has passed, or the iterate is feasible with an expected improvement below `relative_stop` × cost, it
+has passed, or the iterate is feasible with an expected improvement, or a fall of the cost over the last
+`plateau_window` iterations, below `relative_stop` × cost, it
 raises `_Stop` out of the solver. The solver's last accepted iterate (xs, us) is kept, and the stage
 returns it with status "cancelled", "time_limit" or "converged": a cancelled solve is a normal result
 (the workbench can show how far it got), not an error. Anything else thrown by Crocoddyl, and
@@ -62,10 +63,11 @@ def is_cancelled(cancel) -> bool:
 
 
 class _Monitor(crocoddyl.CallbackAbstract):
-    def __init__(self, progress: Progress | None, cancel, deadline: float, offset: int = 0, relative_stop: float = 0.0):
+    def __init__(self, progress: Progress | None, cancel, deadline: float, offset: int = 0, relative_stop: float = 0.0,
+                 window: int = 0):
         crocoddyl.CallbackAbstract.__init__(self)
         self.progress, self.cancel, self.deadline, self.offset = progress, cancel, deadline, offset
-        self.relative_stop = relative_stop
+        self.relative_stop, self.window = relative_stop, window
         self.history: list[tuple[int, float, float]] = []
         self.snapshot = None
 
@@ -77,10 +79,23 @@ class _Monitor(crocoddyl.CallbackAbstract):
             self.progress(*entry)
         if is_cancelled(self.cancel):
             raise _Stop("cancelled")
-        if entry[2] <= FEASIBLE_GAP and float(solver.stop) < self.relative_stop * abs(entry[1]):
+        if entry[2] <= FEASIBLE_GAP and self._stationary(float(solver.stop)):
             raise _Stop("converged")
         if time.perf_counter() > self.deadline:
             raise _Stop("time_limit")
+
+
+    def _stationary(self, expected: float) -> bool:
+        """At a feasible iterate: the expected improvement, or the cost's fall over the last `window`
+        iterations (from a feasible iterate too), is below relative_stop × cost."""
+        cost = self.history[-1][1]
+        tolerance = self.relative_stop * abs(cost)
+        if expected < tolerance:
+            return True
+        if self.window and len(self.history) > self.window:
+            earlier = self.history[-1 - self.window]
+            return earlier[2] <= FEASIBLE_GAP and earlier[1] - cost < tolerance
+        return False
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +127,7 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
     solver.th_stop = options.stop_threshold
-    monitor = _Monitor(progress, cancel, deadline, offset, options.relative_stop)
+    monitor = _Monitor(progress, cancel, deadline, offset, options.relative_stop, options.plateau_window)
     solver.setCallbacks([monitor])
     status = None
     if is_cancelled(cancel):
