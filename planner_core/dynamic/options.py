@@ -101,8 +101,9 @@ class DynamicOptions:
             gravity-compensating torques), or "best" (solve from both and keep the better:
             converged first, then lower cost).
     warmup_scale: the first solve from the guess runs with the friction, CoP and contact-velocity
-            weights scaled by this factor, until feasible with an expected improvement below
-            warmup_relative_stop × cost; the full problem then goes on from there (1 turns it off).
+            weights scaled by this factor, until feasible and stationary by the relative stop (see
+            relative_stop) at warmup_relative_stop; the full problem then goes on from there (1 turns
+            it off).
             The guess's contact forces lie far outside the cones (friction is 98 % of its cost on G1),
             and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
             the warm-up reaches a feasible iterate in ~20 (measured on the knee-knocker). The collision

@@ -84,7 +84,6 @@ class _Monitor(crocoddyl.CallbackAbstract):
         if time.perf_counter() > self.deadline:
             raise _Stop("time_limit")
 
-
     def _stationary(self, expected: float) -> bool:
         """At a feasible iterate: the expected improvement, or the cost's fall over the last `window`
         iterations (from a feasible iterate too), is below relative_stop × cost."""
@@ -152,11 +151,10 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
     return SolveOutcome(status, xs, us, iterations, cost, gap, tuple(monitor.history), time.perf_counter() - start)
 
 
-
 def run_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=None, deadline: float | None = None,
                offset: int = 0) -> SolveOutcome:
     """The warm-up (DynamicOptions.warmup_scale): `run_solver` with the contact barriers scaled down,
-    until feasible with an expected improvement below warmup_relative_stop × cost. The weights are the
+    until feasible and stationary by the relative stop at warmup_relative_stop. The weights are the
     built ones again afterwards, and the outcome's cost is the full problem's at its iterate."""
     dp.scale_contact_costs(options.warmup_scale)
     try:
