@@ -7,8 +7,8 @@ ik:     every node's configuration solves the inverse kinematics of the Bézier 
         joint-limit barrier and changing by at most the barrier's speed bound × dt from the previous
         node; velocities from finite differences consistent with the symplectic Euler integrator
         (v_{k+1} = (q_{k+1} ⊖ q_k) / dt_k); controls quasi-static at each state. Unbounded, the IK
-        guess of the ergoCub crossing moved a shoulder at 25 rad/s and held 17 joints at their
-        limits, and the limit barrier was 4.2e6 of its cost (measured).
+        guess of the ergoCub crossing moved a shoulder at 25 rad/s and put 19 of its 29 joints on a
+        limit, and the limit barrier was 4.2e6 of its cost (measured).
 """
 
 from __future__ import annotations

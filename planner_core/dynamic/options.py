@@ -106,7 +106,7 @@ class DynamicOptions:
             it off).
             The guess's contact forces lie far outside the cones (friction is 98 % of its cost on G1),
             and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
-            the warm-up reaches a feasible iterate in ~20 (measured on the knee-knocker). The collision
+            the warm-up reaches a feasible iterate in ~25 on G1, ~60 on ergoCub (measured). The collision
             pairs are re-chosen at the warm-up's iterate (see collision_rounds).
     max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
             limit is checked after every iteration.
@@ -120,7 +120,7 @@ class DynamicOptions:
             relative_stop × cost over the last plateau_window iterations (from a feasible iterate; 0
             turns it off). On the ergoCub crossing the expected improvement stayed above the relative
             test for 60 iterations while the cost fell 0.8 %; with a window of 10 it stops after 134
-            iterations instead of 170, every check still passing (G1 and Valkyrie: unchanged, measured).
+            iterations instead of 170, every check still passing (G1: unchanged; Valkyrie: 74 against 72).
     solver: "boxfddp" (torque bounds as control box), "fddp" (torque limits as a barrier at
             torque_barrier_fraction of them), or "auto" (the default): BoxFDDP, then FDDP from the
             same guess when BoxFDDP stalls. Measured on the knee-knocker: BoxFDDP passes every
