@@ -55,6 +55,25 @@ def test_nodes_follow_the_sequence(setup):
     assert all(set(n.contacts) == {"RF"} for n in running if n.segment == 1)
 
 
+def test_terminal_node_has_no_force_barriers(setup):
+    """Crocoddyl's state-only terminal calc solves no contact forces: they stay zero whatever the
+    state, so a friction or CoP barrier there would only add a constant. The terminal node keeps its
+    contacts at rest instead."""
+    from planner_core.dynamic.problem import build_problem
+
+    robot, scene, kin = setup
+    dp = build_problem(kin, robot, scene, OPTIONS)
+    terminal, data = dp.problem.terminalModel, dp.problem.terminalData
+    names = {item.key() for item in terminal.differential.costs.costs}
+    assert {"contact_velocity_LF", "contact_velocity_RF"} <= names
+    assert not {n for n in names if n.startswith(("friction", "cop"))}
+    x = dp.x0.copy()
+    x[dp.model.nq:] = np.random.default_rng(3).standard_normal(dp.model.nv)
+    terminal.calc(data, x)
+    forces = data.differential.multibody.contacts.contacts.todict()
+    assert all(np.allclose(forces[f"contact_{foot}"].f.vector, 0.0) for foot in ("LF", "RF"))
+
+
 def test_hand_cone_axis_follows_the_surface_normal():
     R = surface_rotation(np.array([0.0, -1.0, 0.0]))          # left jamb's inner face
     assert np.allclose(R[:, 2], [0.0, -1.0, 0.0])

@@ -236,11 +236,23 @@ class ProblemBuilder:
         self._add(costs, "limits", crocoddyl.ResidualModelState(self.state, xref, self.nu), self.w.joint_limits,
                   crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
 
-    def _contact_costs(self, costs, node: Node):
+    def _contact_costs(self, costs, node: Node, forces: bool = True):
+        """Per contact: the contact point at rest and, with `forces`, barriers on its friction cone and
+        (feet) centre of pressure. The terminal node gets no force barriers: Crocoddyl's state-only
+        terminal calc solves no contact forces (they stay 0), so there a barrier is a constant (measured:
+        the normal-force margin's, 90 of G1's final cost 2577) with no gradient."""
         planned = self.kin.planned
         for frame in node.contacts:
             surface = planned.contacts[node.segment][frame]
             R = surface_rotation(surface.normal, self.yaw)
+            # Euler-discretised contacts drift by O(dt · J̇ v): penalise the contact point's velocity
+            velocity = crocoddyl.ResidualModelFrameVelocity(self.state, self.contact_ids[frame], pin.Motion.Zero(),
+                                                            pin.LOCAL_WORLD_ALIGNED, self.nu)
+            weights = np.ones(6) if frame in FEET else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+            self._add(costs, f"contact_velocity_{frame}", velocity, self.w.contact_velocity,
+                      crocoddyl.ActivationModelWeightedQuad(weights), contact=True)
+            if not forces:
+                continue
             mu = (1.0 - self.options.friction_margin) * self.options.mu(surface.name)
             cone = crocoddyl.FrictionCone(R, mu, self.options.friction_facets, True,
                                           self.options.normal_force_margin * self.robot.mass * 9.81)
@@ -248,12 +260,6 @@ class ProblemBuilder:
                       crocoddyl.ResidualModelContactFrictionCone(self.state, self.contact_ids[frame], cone, self.nu),
                       self.w.friction * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
                       contact=True)
-            # Euler-discretised contacts drift by O(dt · J̇ v): penalise the contact point's velocity
-            velocity = crocoddyl.ResidualModelFrameVelocity(self.state, self.contact_ids[frame], pin.Motion.Zero(),
-                                                            pin.LOCAL_WORLD_ALIGNED, self.nu)
-            weights = np.ones(6) if frame in FEET else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-            self._add(costs, f"contact_velocity_{frame}", velocity, self.w.contact_velocity,
-                      crocoddyl.ActivationModelWeightedQuad(weights), contact=True)
             if frame in FEET:
                 half = np.asarray(self.robot.sole_half_extents[frame]) * (1.0 - self.options.cop_margin)
                 support = crocoddyl.CoPSupport(R, 2.0 * half)
@@ -373,7 +379,7 @@ class ProblemBuilder:
             costs = crocoddyl.CostModelSum(self.state, self.nu)
             self._tracking(costs, node, refs, terminal=terminal_node)
             self._limits(costs)
-            self._contact_costs(costs, node)
+            self._contact_costs(costs, node, forces=not terminal_node)
             if terminal_node:
                 self._regularisation(costs, self.w.terminal_posture, self.w.terminal_velocity)
             else:
