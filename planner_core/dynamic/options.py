@@ -21,6 +21,13 @@ class DynamicWeights:
     crossing passes every independent check (friction 1e-4·mg, slip 0.7 cm/s, CoP inside the sole);
     at 1e4/1e5/1e4 it converged faster but left friction at 7.5e-2·mg and slip at 1.9 cm/s.
 
+    Velocity 1e2 (it was 1e1): what limits FDDP's steps is its closed-loop rollout, not the cost. At 1e1,
+    151-169 of G1's 375 knots had a closed-loop step map (Fx - Fu K) with spectral radius above 1 (at most
+    1.44: knees, hips and the arm on the jamb), and the rollout diverged at steps 1 and 0.5. At 1e2 it is
+    11-18 knots (at most 1.19), and the crossings converge in about half the iterations (G1 68 against 140,
+    Valkyrie 52 against 74), every check passing; at 1e3 G1 fails the CoP, slip and clearance checks
+    (measured). ergoCub's profile sets 30: at 50-100 a toe goes 1.1-1.7 cm into the sill.
+
     Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
     """
 
@@ -31,7 +38,7 @@ class DynamicWeights:
     foot_rotation: float = 1e3     # swing feet stay parallel to their stance orientation (rad)
     torso_rotation: float = 1e2    # torso stays at its standing orientation (rad)
     posture: float = 1e0           # joints to the standing pose (rad)
-    velocity: float = 1e1          # joint and base velocities (rad/s, m/s)
+    velocity: float = 1e2          # joint and base velocities (rad/s, m/s)
     control: float = 1e3           # torques normalised by their limits
     friction: float = 1e7          # barrier on the linearised friction cone (N)
     contact_velocity: float = 1e6  # contact points at rest while in contact (m/s, rad/s)
