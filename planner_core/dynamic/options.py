@@ -27,6 +27,9 @@ class DynamicWeights:
     11-18 knots (at most 1.19), and the crossings converge in about half the iterations (G1 68 against 140,
     Valkyrie 52 against 74), every check passing; at 1e3 G1 fails the CoP, slip and clearance checks
     (measured). ergoCub's profile sets 30: at 50-100 a toe goes 1.1-1.7 cm into the sill.
+    Posture 10 (it was 1), for the same reason: with velocity 1e2, G1 then takes 53 iterations instead of
+    68, Valkyrie 45 instead of 52, ergoCub 92 instead of 94, every check passing. At 30 G1 takes 44, but
+    ergoCub's toe goes 1.2 cm into the sill; at 100 G1 takes 37 and a contact slips at 1.04 cm/s.
 
     Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
     """
@@ -37,7 +40,7 @@ class DynamicWeights:
     track_free: float = 1e1        # frames left to the optimiser (the kinematic plan's choice)
     foot_rotation: float = 1e3     # swing feet stay parallel to their stance orientation (rad)
     torso_rotation: float = 1e2    # torso stays at its standing orientation (rad)
-    posture: float = 1e0           # joints to the standing pose (rad)
+    posture: float = 1e1           # joints to the standing pose (rad)
     velocity: float = 1e2          # joint and base velocities (rad/s, m/s)
     control: float = 1e3           # torques normalised by their limits
     friction: float = 1e7          # barrier on the linearised friction cone (N)
