@@ -106,8 +106,10 @@ class DynamicOptions:
             (125 and 132 iterations, against 169) but at 50 Valkyrie slips at 1.01 cm/s and ergoCub
             fails joint limits, slip and clearance (measured).
     initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
-            G1 knee-knocker it ends at cost 2.4e3 clear of the sill, where the paper's "static" guess
-            stalls at 2.1e4 with a knee 15 cm inside it), "static" (standing pose with
+            G1 knee-knocker it converges in 53 iterations at cost 4839 passing every check, where the
+            paper's "static" guess converges in 68 at 4940 with friction at 1.9e-3 m g; with the
+            earlier weights (velocity 1e1, posture 1) static stalled at 2.1e4 with a knee 15 cm
+            inside the sill), "static" (standing pose with
             gravity-compensating torques), or "best" (solve from both and keep the better:
             converged first, then lower cost).
     warmup_scale: the first solve from the guess runs with the friction, CoP and contact-velocity
