@@ -373,7 +373,7 @@ def test_bad_options_name_the_field():
 def test_robot_profile_weights_reach_the_options(tmp_path):
     from planner_core.robot import robots_dir
 
-    text = (robots_dir() / "g1.toml").read_text()
+    text = (robots_dir() / "g1.toml").read_text().split("\n[dynamic_weights]")[0]   # the profile's own weights dropped
     path = tmp_path / "g1.toml"
     path.write_text(text + "\n[dynamic_weights]\ncontact_velocity = 2e6\n")
     options = DynamicOptions.for_robot(load_robot(path), max_iterations=7)

@@ -68,7 +68,9 @@ def test_cache_is_rebuilt_when_the_profile_changes(tmp_path, monkeypatch):
     again = reach_polytopes(robot)
     assert len(builds) == 1, "an unchanged profile must reuse the cache"
     assert all(np.allclose(first[f].A, again[f].A, atol=1e-12) and np.allclose(first[f].b, again[f].b, atol=1e-12) for f in first)
-    profile.write_text(profile.read_text() + "\n# tuned\n[dynamic_weights]\ncop = 2e6\n")   # no reach input
+    tuned = profile.read_text().replace("[dynamic_weights]", "[dynamic_weights]\n# tuned\ncop = 2e6", 1)
+    assert tuned != profile.read_text()
+    profile.write_text(tuned)   # no reach input
     reach_polytopes(load_robot(profile))
     assert len(builds) == 1, "comments and dynamic weights must not rebuild the cache"
 
