@@ -9,6 +9,8 @@ Profile fields (see robots/*.toml for commented examples):
   model = "example-robot-data:NAME"  or  urdf = "DIR/FILE.urdf" (searched in --robot-path, then
       $MCPLAN_ROBOT_PATH, then the profile's folder), package_dirs = [...] (relative to the URDF's folder)
   locked_joints = [names or shell patterns]   joints fixed at their standing value
+  dynamic_locked_joints = [names or patterns]  joints the dynamic stage alone holds at their standing
+      value (DynamicOptions.locked_joints): the kinematic stage and the plan keep them
   [extra_frames.NAME] parent = FRAME, xyz = [m], rpy = [rad]   fixed frames added to the model
   [frames] T, LF, RF, LK, RK, LH, RH = model frame names (feet and knees at joint origins)
   [standing] joints = {joint = rad}           the rest take 0; soles and torso are checked level
@@ -27,7 +29,7 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -108,6 +110,7 @@ class Robot:
     clearance: Mapping[str, float]
     reach: ReachOptions
     dynamic_weights: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    dynamic_locked_joints: tuple[str, ...] = ()
 
     def create_data(self) -> pin.Data:
         return self.model.createData()
@@ -135,6 +138,31 @@ class Robot:
 
     def standing_frame_positions(self, start: Start) -> dict[str, np.ndarray]:
         return self.frame_positions(self.standing_configuration(start))
+
+    def with_locked_joints(self, names: Sequence[str]) -> "Robot":
+        """This robot with the joints `names` fixed at their standing value (q0), by
+        pin.buildReducedModel: the same planned frames, geometry, soles and mass, fewer dofs. Limits,
+        joint names and q0 keep the order of the joints left."""
+        unknown = [name for name in names if name not in self.joint_names]
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], self.joint_names, n=5, cutoff=0.4)
+            raise SpecError("DynamicOptions", "locked_joints",
+                            f"{unknown[0]!r} is not a joint of {self.name} (closest: {', '.join(close) or 'none'})")
+        locked = set(names)
+        keep = np.array([i for i, name in enumerate(self.joint_names) if name not in locked], dtype=int)
+        ids = sorted(self.model.getJointId(name) for name in locked)
+        model, (collision, visual) = pin.buildReducedModel(self.model, [self.collision_model, self.visual_model], ids,
+                                                           np.asarray(self.q0))
+        # one configuration variable per joint (checked at loading), so q0's joints follow the dof order
+        q0 = np.concatenate([self.q0[:7], self.q0[7:][keep]])
+        return replace(
+            self, model=model, collision_model=collision, visual_model=visual,
+            frame_ids=MappingProxyType({planned: model.getFrameId(name) for planned, name in self.frames.items()}),
+            q0=frozen_array(q0), joint_names=tuple(self.joint_names[i] for i in keep),
+            position_lower=frozen_array(self.position_lower[keep]), position_upper=frozen_array(self.position_upper[keep]),
+            velocity_limit=frozen_array(self.velocity_limit[keep]), torque_limit=frozen_array(self.torque_limit[keep]),
+            dynamic_locked_joints=(),
+        )
 
     def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
         """`count` configurations (count × nq), joints uniform within their limits, base at identity."""
@@ -188,7 +216,7 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
     path = resolve_profile(name_or_path)
     root = Fields(read_toml(path), path)
     root.reject_unknown(
-        {"name", "description", "model", "urdf", "package_dirs", "locked_joints", "extra_frames",
+        {"name", "description", "model", "urdf", "package_dirs", "locked_joints", "dynamic_locked_joints", "extra_frames",
          "frames", "standing", "limits", "clearance", "reach", "dynamic_weights"}
     )
     clearance = _read_clearance(root.table_of("clearance"))
@@ -226,11 +254,12 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         clearance=MappingProxyType(clearance),
         reach=reach,
         dynamic_weights=MappingProxyType(_read_weights(root.table_of("dynamic_weights", {}))),
+        dynamic_locked_joints=_joint_selection(root, "dynamic_locked_joints", model),
     )
 
 
 #: Profile tables that no derived cache depends on: tuning them keeps the reach polytopes.
-_NOT_DIGESTED = ("dynamic_weights",)
+_NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints")
 
 
 def _source_digest(profile: Mapping, model_files: tuple[Path, ...]) -> str:
@@ -324,12 +353,18 @@ def _read_joint_values(fields: Fields, key: str, model: pin.Model, allowed: set[
     return values
 
 
+def _joint_selection(root: Fields, key: str, model: pin.Model) -> tuple[str, ...]:
+    """The joints that the names or patterns of list `key` match, in model order."""
+    matched = {name for pattern in root.string_list(key, []) for name in _joints_matching(root, key, pattern, model)}
+    return tuple(name for name in list(model.names)[2:] if name in matched)
+
+
 def _lock_joints(root: Fields, model, collision, visual, standing: dict[str, float]):
     """Lock `locked_joints` (names or patterns) at their standing value with pin.buildReducedModel."""
-    patterns = root.string_list("locked_joints", [])
-    if not patterns:
+    names = _joint_selection(root, "locked_joints", model)
+    if not names:
         return model, collision, visual
-    locked = sorted({model.getJointId(j) for p in patterns for j in _joints_matching(root, "locked_joints", p, model)})
+    locked = sorted(model.getJointId(name) for name in names)
     q_ref = _joint_configuration(model, standing)
     reduced, (collision, visual) = pin.buildReducedModel(model, [collision, visual], locked, q_ref)
     return reduced, collision, visual
@@ -398,6 +433,11 @@ def _apply_limit_overrides(fields: Fields, model: pin.Model) -> None:
         for joint, value in _read_joint_values(fields, key, model, positive=True).items():
             limits[model.joints[model.getJointId(joint)].idx_v] = value
         setattr(model, attribute, limits)
+        # Pinocchio 4 also keeps lower bounds (its URDF parser sets the lower velocity bound to +limit),
+        # and buildReducedModel rejects a model whose lower bound exceeds the upper: keep them symmetric
+        lower_attribute = "lower" + attribute[0].upper() + attribute[1:]
+        if hasattr(model, lower_attribute):
+            setattr(model, lower_attribute, -limits)
         for joint_id in range(2, model.njoints):
             value = limits[model.joints[joint_id].idx_v]
             if not low < value < high:

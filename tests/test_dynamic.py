@@ -37,7 +37,8 @@ def setup(tmp_path_factory):
 def solved(setup):
     robot, scene, kin = setup
     history = []
-    plan = plan_dynamic(kin, robot, scene, OPTIONS, progress=lambda i, c, g: history.append((i, c, g)))
+    options = replace(OPTIONS, locked_joints=robot.dynamic_locked_joints)   # the wrists, as by default
+    plan = plan_dynamic(kin, robot, scene, options, progress=lambda i, c, g: history.append((i, c, g)))
     return plan, history
 
 
@@ -107,6 +108,27 @@ def test_solve_meets_the_bars(setup, solved):
     assert np.mean(total_fz) == pytest.approx(robot.mass * 9.81, rel=0.05)
 
 
+def test_locked_joints_are_back_in_the_plan_at_rest_with_their_holding_torques(setup, solved):
+    """The solve held G1's wrists; the plan is on the full model: the wrists at their standing value
+    and at rest, their torques those that hold the hands still, checked independently below."""
+    import pinocchio as pin
+
+    robot, _, _ = setup
+    plan, _ = solved
+    assert plan.joint_names == robot.joint_names and plan.q.shape[1] == robot.model.nq
+    assert plan.tau.shape[1] == len(robot.joint_names) == len(plan.armature)
+    locked = [robot.joint_names.index(j) for j in robot.dynamic_locked_joints]
+    assert np.all(plan.q[:, 7 + np.array(locked)] == robot.q0[7 + np.array(locked)])
+    assert np.all(plan.v[:, 6 + np.array(locked)] == 0.0)
+    # a free hand (no contact here) hangs from its wrist: at the stillest knot its holding torque is
+    # the gravity torque of the links beyond the wrist (Pinocchio's, on the full model)
+    a = np.diff(plan.v, axis=0) / np.diff(plan.t)[:, None]
+    still = int(np.argmin(np.abs(plan.v[:-1]).max(axis=1) + np.abs(a).max(axis=1)))
+    gravity = pin.computeGeneralizedGravity(robot.model, robot.create_data(), plan.q[still])[6:]
+    assert np.allclose(plan.tau[still, locked], gravity[locked], atol=0.02)
+    assert np.abs(gravity[locked]).max() > 0.05                 # not trivially zero
+
+
 def test_progress_reports_every_iteration(solved):
     plan, history = solved
     assert [h[0] for h in history] == list(range(1, len(history) + 1))
@@ -122,6 +144,8 @@ def test_independent_verification_passes(setup, solved):
     assert report.passed, failed
     assert report.check("rnea_torque").value < 1e-6       # same dynamics to rounding
     assert report.check("rnea_base").value < 1e-6
+    # the report's clearance (compiled coal residual, held wrists) is the verification's (coal from Python)
+    assert plan.report.min_clearance_m == pytest.approx(report.check("clearance").value, abs=1e-6)
 
 
 def test_verification_detects_tampering(setup, solved):
@@ -373,7 +397,7 @@ def test_bad_options_name_the_field():
 def test_robot_profile_weights_reach_the_options(tmp_path):
     from planner_core.robot import robots_dir
 
-    text = (robots_dir() / "g1.toml").read_text().split("\n[dynamic_weights]")[0]   # the profile's own weights dropped
+    text = (robots_dir() / "g1.toml").read_text().split("\n[dynamic_weights]")[0]   # any weights of the profile dropped
     path = tmp_path / "g1.toml"
     path.write_text(text + "\n[dynamic_weights]\ncontact_velocity = 2e6\n")
     options = DynamicOptions.for_robot(load_robot(path), max_iterations=7)

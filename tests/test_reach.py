@@ -68,11 +68,12 @@ def test_cache_is_rebuilt_when_the_profile_changes(tmp_path, monkeypatch):
     again = reach_polytopes(robot)
     assert len(builds) == 1, "an unchanged profile must reuse the cache"
     assert all(np.allclose(first[f].A, again[f].A, atol=1e-12) and np.allclose(first[f].b, again[f].b, atol=1e-12) for f in first)
-    tuned = profile.read_text().replace("[dynamic_weights]", "[dynamic_weights]\n# tuned\ncop = 2e6", 1)
-    assert tuned != profile.read_text()
+    tuned = profile.read_text().replace('dynamic_locked_joints = ["*_wrist_*"]', 'dynamic_locked_joints = ["left_wrist_*"]', 1)
+    tuned += "\n[dynamic_weights]\n# tuned\ncop = 2e6\n"
+    assert "left_wrist_*" in tuned
     profile.write_text(tuned)   # no reach input
     reach_polytopes(load_robot(profile))
-    assert len(builds) == 1, "comments and dynamic weights must not rebuild the cache"
+    assert len(builds) == 1, "comments, dynamic weights and dynamic-stage locked joints must not rebuild the cache"
 
     profile.write_text(profile.read_text().replace("T = 0.15 ", "T = 0.16 "))
     changed = load_robot(profile)

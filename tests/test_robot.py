@@ -197,3 +197,46 @@ def test_profiles_are_not_model_copies():
     """Packaged robots ship only profiles and caches, never model files."""
     files = {p.suffix for p in robots_dir().iterdir() if p.is_file()}
     assert files <= {".toml", ".npz", ".py"}
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_dynamic_locked_joints_keep_the_frames_and_the_mass(robots, name):
+    """The reduced robot of the dynamic stage: the profile's dynamic_locked_joints removed, every planned
+    frame and collision object where it was at the standing pose, the same mass and per-joint limits."""
+    robot = robots(name)
+    reduced = robot.with_locked_joints(robot.dynamic_locked_joints)
+    assert reduced.model.nv == robot.model.nv - len(robot.dynamic_locked_joints)
+    assert set(reduced.joint_names) == set(robot.joint_names) - set(robot.dynamic_locked_joints)
+    assert reduced.mass == pytest.approx(robot.mass, rel=1e-12)
+    full = robot.frame_positions(robot.q0)
+    for frame, position in reduced.frame_positions(reduced.q0).items():
+        assert np.allclose(position, full[frame], atol=1e-12), frame
+    limits = dict(zip(robot.joint_names, robot.torque_limit))
+    assert all(limits[j] == value for j, value in zip(reduced.joint_names, reduced.torque_limit))
+    placements, reduced_placements = _geometry_placements(robot), _geometry_placements(reduced)
+    assert len(placements) == len(reduced_placements)
+    assert all(np.allclose(a.homogeneous, b.homogeneous, atol=1e-12) for a, b in zip(placements, reduced_placements))
+
+
+def _geometry_placements(robot) -> list:
+    """World placements of the robot's collision objects at q0."""
+    geometry_data = robot.collision_model.createData()
+    pin.updateGeometryPlacements(robot.model, robot.create_data(), robot.collision_model, geometry_data, robot.q0)
+    return list(geometry_data.oMg)
+
+
+def test_g1_profile_locks_the_wrists_for_the_dynamic_stage(robots):
+    robot = robots("g1")
+    assert len(robot.dynamic_locked_joints) == 6 and all("wrist" in j for j in robot.dynamic_locked_joints)
+    assert set(robot.dynamic_locked_joints) <= set(robot.joint_names)     # the kinematic model keeps them
+
+
+def test_bad_dynamic_locked_joints_are_named(tmp_path, robots):
+    path = profile_copy(tmp_path, "g1", lambda t: replace_once(t, 'dynamic_locked_joints = ["*_wrist_*"]',
+                                                               'dynamic_locked_joints = ["*_wirst_*"]'))
+    with pytest.raises(SpecError) as error:
+        load_robot(path)
+    assert error.value.field == "dynamic_locked_joints" and "*_wirst_*" in error.value.problem
+    with pytest.raises(SpecError) as error:
+        robots("g1").with_locked_joints(["left_wrist_rol_joint"])
+    assert error.value.field == "locked_joints" and "left_wrist_roll_joint" in error.value.problem

@@ -6,7 +6,8 @@ One shooting problem over the whole horizon (problem.py), solved with SolverBoxF
 the paper's static guess or an IK warm start (initial.py); the result is a DynamicPlan (result.py)
 whose report is measured on the output (extract.py). planner_core.verify_dynamic re-checks it
 independently. `options=None` means the robot's defaults, `DynamicOptions.for_robot(robot)` (the
-profile's `[dynamic_weights]`).
+profile's `[dynamic_weights]` and `dynamic_locked_joints`). Joints in options.locked_joints are held
+at their standing value during the solve (locked.py); the plan is always on the robot's full model.
 
 Cancellation: `cancel` is a callable returning bool or an object with `is_set()` (threading.Event).
 It is polled after every solver iteration; a cancelled solve returns its last iterate with
@@ -22,8 +23,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .extract import contact_spans, knots_from_solution, measure
+from .collision import robot_shapes
+from .extract import contact_spans, joint_numbers, knots_from_solution, measure
 from .initial import ik_configurations, ik_guess, static_guess
+from .locked import full_joint_values, full_knots
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .problem import ProblemBuilder
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
@@ -94,10 +97,12 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     set_openmp_threads(options.threads)
     started = time.perf_counter()
     deadline = started + options.time_limit_s
+    planning = robot.with_locked_joints(options.locked_joints) if options.locked_joints else robot
     need_ik = options.initial_guess in ("ik", "best") or (options.collision and bool(scene.obstacles))
-    builders = {solver: ProblemBuilder(kin_plan, robot, scene, replace(options, solver=solver))
+    shapes = robot_shapes(planning) if scene.obstacles else ()     # for every problem and the report
+    builders = {solver: ProblemBuilder(kin_plan, planning, scene, replace(options, solver=solver), shapes)
                 for solver in _solvers(options)}
-    configurations = ik_configurations(next(iter(builders.values())), robot) if need_ik else None
+    configurations = ik_configurations(next(iter(builders.values())), planning) if need_ik else None
     build_seconds = time.perf_counter() - started      # the builders and the IK guess so far
 
     def start(solver: str, guess: str):
@@ -129,9 +134,11 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
             if outcomes[key].status != "stalled":   # "auto": FDDP only where BoxFDDP stalled
                 break
     best = outcomes[chosen]
-    _, t, q, v, tau, forces, jumps = knots_from_solution(dp, best.xs, best.us)
+    _, t, q, v, a, tau, forces, jumps = knots_from_solution(dp, best.xs, best.us)
     spans = contact_spans(kin_plan, options)
-    numbers = measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, spans)
+    numbers = measure(dp, kin_plan, planning, scene, shapes, t, q, v, forces, jumps, spans)
+    q, v, tau = full_knots(robot, planning, q, v, a, tau, forces)
+    numbers.update(joint_numbers(robot, q, v, tau))
     report = DynamicReport(
         status=best.status, converged=best.status == "converged", iterations=best.iterations, cost=best.cost,
         gap=best.gap, initial_guess=chosen[0], solver=chosen[1], warmup_iterations=best.warmup,
@@ -144,5 +151,5 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     return DynamicPlan(
         robot=robot.name, environment=scene.name, t=t, q=q, v=v, tau=tau, contacts=spans,
         forces=MappingProxyType(forces), joint_names=tuple(robot.joint_names),
-        armature=np.asarray(dp.model.armature[6:]).copy(), report=report, options=MappingProxyType(options.to_dict()),
+        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.armature), report=report, options=MappingProxyType(options.to_dict()),
     )

@@ -85,16 +85,6 @@ def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-IDENTITY = coal.Transform3s()
-
-
-def signed_distance(shape, placement: pin.SE3, obstacle, request, result) -> float:
-    """Signed distance (m) between a robot shape at `placement` (world) and an obstacle."""
-    result.clear()
-    transform = coal.Transform3s(placement.rotation, placement.translation)
-    return float(coal.distance(shape, transform, obstacle, IDENTITY, request, result))
-
-
 def distance_residual(state, nu: int, shapes, obstacles, pairs):
     """The compiled residual (see the module docstring): signed distances (m) of `pairs`, each
     (index into `shapes`, index into `obstacles`); `obstacles` as from obstacle_shapes."""

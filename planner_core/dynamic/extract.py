@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from ..sequence import FEET, FRAMES, HANDS
-from .collision import obstacle_shapes, robot_shapes, signed_distance
+from .collision import distance_residual, obstacle_shapes
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
 
 GRAVITY = 9.81
@@ -38,7 +37,8 @@ def contact_spans(kin_plan, options) -> tuple[ContactSpan, ...]:
 
 
 def knots_from_solution(dp, xs, us):
-    """(knot node indices, t, q, v, tau, forces per planned frame, impulse velocity jumps)."""
+    """(knot node indices, t, q, v, a, tau, forces per planned frame, impulse velocity jumps); a is each
+    knot's acceleration (the Euler step's: v_{k+1} = v_k + a_k dt_k)."""
     problem = dp.problem
     problem.calc(xs, us)
     model, nq, nv = dp.model, dp.model.nq, dp.model.nv
@@ -50,6 +50,7 @@ def knots_from_solution(dp, xs, us):
     q = np.array([xs[i][:nq] for i in indices])
     v = np.array([xs[i][nq:] for i in indices])
     tau = np.zeros((K, dp.actuation.nu))
+    a = np.zeros((K, nv))
     forces = {f: np.zeros((K, 6 if f in FEET else 3)) for f in FEET + HANDS}
     jumps = [float(np.abs(xs[i + 1][nq:] - xs[i][nq:]).max()) for i, n in enumerate(nodes) if n.kind == "impulse"]
     terminal = problem.terminalModel
@@ -66,6 +67,7 @@ def knots_from_solution(dp, xs, us):
             u = us[i]
             differential = problem.runningDatas[i].differential
         tau[k] = u
+        a[k] = differential.xout
         pin.framesForwardKinematics(model, data, q[k])
         contact_datas = differential.multibody.contacts.contacts.todict()
         for frame in node.contacts:
@@ -77,24 +79,33 @@ def knots_from_solution(dp, xs, us):
                 forces[frame][k] = wrench
             else:
                 forces[frame][k] = wrench[:3]
-    return indices, t, q, v, tau, forces, jumps
+    return indices, t, q, v, a, tau, forces, jumps
 
 
 def _planned_id(dp, frame):
     return dp.planned_frame_ids[frame]
 
 
-def measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, spans):
-    """The report's numbers (except solver status fields), from the knots."""
+def joint_numbers(robot, q, v, tau) -> dict:
+    """The report's per-joint numbers: torque ratios to the limits, joint-limit violation (rad), speed
+    ratio to the limits, from the knots on `robot`'s model."""
+    ratio = np.abs(tau) / np.asarray(robot.torque_limit)
+    joints = q[:, 7:]
+    return dict(
+        max_torque_ratio=float(ratio.max()),
+        torque_ratio=MappingProxyType({name: float(r) for name, r in zip(robot.joint_names, ratio.max(axis=0))}),
+        max_joint_limit_violation_rad=float(np.max(np.maximum(0.0, np.maximum(robot.position_lower - joints,
+                                                                               joints - robot.position_upper)))),
+        max_velocity_ratio=float(np.max(np.abs(v[:, 6:]) / np.asarray(robot.velocity_limit))),
+    )
+
+
+def measure(dp, kin_plan, robot, scene, shapes, t, q, v, forces, jumps, spans):
+    """The report's frame, contact and clearance numbers (not the solver's, nor joint_numbers), from
+    the knots on `robot`, the robot the problem `dp` was built for, whose collision shapes are `shapes`."""
     model = dp.model
     data = model.createData()
     weight = robot.mass * GRAVITY
-    limit = np.asarray(robot.torque_limit)
-    ratio = np.abs(tau) / limit
-    torque_ratio = {name: float(r) for name, r in zip(robot.joint_names, ratio.max(axis=0))}
-    joints = q[:, 7:]
-    joint_violation = float(np.max(np.maximum(0.0, np.maximum(robot.position_lower - joints, joints - robot.position_upper))))
-    velocity_ratio = float(np.max(np.abs(v[:, 6:]) / np.asarray(robot.velocity_limit)))
     friction, cop, slip = 0.0, 0.0, 0.0
     positions = {f: np.zeros((len(t), 3)) for f in FRAMES}
     sole_positions = {f: np.zeros((len(t), 3)) for f in FEET}
@@ -149,12 +160,10 @@ def measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, sp
                 k = int(np.argmin(np.abs(t - times[j + 1])))
                 target = kin_plan.trajectories[f].position(times[j + 1])[0]
                 target_errors.append((j, f, float(np.linalg.norm(positions[f][k] - target))))
-    clearance, pair = min_clearance(robot, scene, model, q)
+    clearance, pair = min_clearance(dp, shapes, scene, q)
     past, both = ends_past(kin_plan, robot, scene, q[-1], positions, forces, spans, t)
     return dict(
-        max_torque_ratio=float(ratio.max()), torque_ratio=MappingProxyType(torque_ratio),
-        max_friction_violation=friction, max_cop_violation_m=cop, max_joint_limit_violation_rad=joint_violation,
-        max_velocity_ratio=velocity_ratio, max_contact_speed=slip,
+        max_friction_violation=friction, max_cop_violation_m=cop, max_contact_speed=slip,
         max_impulse_velocity_jump=float(max(jumps, default=0.0)),
         tracking=MappingProxyType(tracking), target_errors=tuple(target_errors),
         max_target_error=float(max((e for _, _, e in target_errors), default=0.0)),
@@ -162,24 +171,23 @@ def measure(dp, kin_plan, robot, scene, options, t, q, v, tau, forces, jumps, sp
     )
 
 
-def min_clearance(robot, scene, model, q) -> tuple[float, str]:
-    """Smallest signed distance (m) between the robot's collision shapes and the obstacles over all knots."""
-    if not scene.obstacles:
+def min_clearance(dp, shapes, scene, q) -> tuple[float, str]:
+    """Smallest signed distance (m) between the robot's collision shapes and the obstacles over all
+    knots, and its pair (coal, through the compiled residual's every-pair distances)."""
+    if not scene.obstacles or not shapes:
         return float("inf"), ""
-    shapes = robot_shapes(robot)
     obstacles = obstacle_shapes(scene)
-    data = model.createData()
-    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    pairs = [(i, j) for i in range(len(shapes)) for j in range(len(obstacles))]
+    probe = distance_residual(dp.state, dp.actuation.nu, shapes, obstacles, pairs)
+    data = dp.model.createData()
     best, pair = float("inf"), ""
-    for k in range(len(q)):
-        pin.forwardKinematics(model, data, q[k])
-        for shape in shapes:
-            placement = data.oMi[shape.joint] * shape.placement
-            for name, obstacle in obstacles:
-                d = signed_distance(shape.shape, placement, obstacle, request, result)
-                if d < best:
-                    best, pair = d, f"{shape.name}/{name}"
-    return float(best), pair
+    for configuration in q:
+        pin.forwardKinematics(dp.model, data, configuration)
+        distances = np.asarray(probe.distances(data))
+        k = int(np.argmin(distances))
+        if distances[k] < best:
+            best, pair = float(distances[k]), f"{shapes[pairs[k][0]].name}/{obstacles[pairs[k][1]][0]}"
+    return best, pair
 
 
 def ends_past(kin_plan, robot, scene, q_end, positions, forces, spans, t) -> tuple[bool, bool]:

@@ -90,6 +90,14 @@ class DynamicOptions:
             continue from it (at most this many times, within the same budget). The first pairs come
             from the IK guess, which can be far from where the links go: on Valkyrie an elbow ended
             18 cm inside a jamb that no barrier covered (measured).
+    locked_joints: joints held at their standing value during the solve (Robot.with_locked_joints): the
+            problem is built on the robot without them, and the plan puts them back (at rest, with the
+            torque that holds them, from Pinocchio's RNEA on the full model: DynamicPlan's joints are
+            always the robot's). The default is the profile's `dynamic_locked_joints`: G1's wrists and
+            Valkyrie's neck, which no planned frame needs (a hand is a point contact). Measured on the
+            knee-knocker: per iteration calcDiff 0.77x, backward pass 0.63x on G1; G1 33 iterations
+            instead of 44, Valkyrie 44 instead of 45, every check passing. ergoCub keeps its wrists:
+            held, they left a palm 1.2 cm inside a jamb after 188 iterations.
     armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
             URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
             Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
@@ -160,6 +168,7 @@ class DynamicOptions:
     collision_rounds: int = 2
     contact_damping: float = 30.0
     contact_stiffness: float = 100.0
+    locked_joints: tuple[str, ...] = ()
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
     warmup_scale: float = 1e-3
@@ -196,16 +205,18 @@ class DynamicOptions:
         if self.threads < 1:
             raise SpecError("DynamicOptions", "threads", "must be at least 1")
         object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))
+        object.__setattr__(self, "locked_joints", tuple(self.locked_joints))
 
     @classmethod
     def for_robot(cls, robot, **changes) -> "DynamicOptions":
         """The defaults with the robot profile's `[dynamic_weights]` (the paper tuned its weights per
-        robot too), then `changes` (option fields)."""
+        robot too) and `dynamic_locked_joints`, then `changes` (option fields)."""
         known = {f.name for f in fields(DynamicWeights)}
         for name in robot.dynamic_weights:
             if name not in known:
                 raise SpecError(robot.profile_path, f"dynamic_weights.{name}", f"unknown weight (known: {', '.join(sorted(known))})")
-        return replace(cls(weights=DynamicWeights(**robot.dynamic_weights)), **changes)
+        defaults = cls(weights=DynamicWeights(**robot.dynamic_weights), locked_joints=robot.dynamic_locked_joints)
+        return replace(defaults, **changes)
 
     def mu(self, surface_name: str) -> float:
         return float(self.friction.get(surface_name, self.default_friction))
@@ -214,6 +225,7 @@ class DynamicOptions:
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("weights", "friction")}
         out["knots"] = list(self.knots) if self.knots is not None else None
         out["friction"] = dict(self.friction)
+        out["locked_joints"] = list(self.locked_joints)
         out["weights"] = asdict(self.weights)
         return out
 

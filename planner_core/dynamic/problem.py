@@ -174,7 +174,8 @@ class ProblemBuilder:
     sole frames, x0 and every frame's reference per node (cheap: what the IK guess needs), and
     `build` creates the Crocoddyl models (with collision pairs chosen at given configurations)."""
 
-    def __init__(self, kin_plan, robot, scene, options: DynamicOptions):
+    def __init__(self, kin_plan, robot, scene, options: DynamicOptions, shapes=None):
+        """`shapes`: the robot's collision shapes (collision.robot_shapes), when already built."""
         if options.solver == "auto":   # plan_dynamic builds one problem per solver; alone, "auto" starts with BoxFDDP
             options = replace(options, solver="boxfddp")
         self.kin, self.robot, self.scene, self.options = kin_plan, robot, scene, options
@@ -194,7 +195,9 @@ class ProblemBuilder:
                             for f in FEET}
         self.q_posture = self.x0.copy()
         self.u_limit = options.torque_limit_fraction * np.asarray(robot.torque_limit, dtype=float)
-        self.shapes = robot_shapes(robot) if options.collision and scene.obstacles else ()
+        if not (options.collision and scene.obstacles):
+            shapes = ()
+        self.shapes = robot_shapes(robot) if shapes is None else tuple(shapes)
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
         self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
         self.nodes = build_nodes(kin_plan, options)
