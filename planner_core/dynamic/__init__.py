@@ -74,10 +74,11 @@ def _pairs_near(builder: ProblemBuilder, dp, xs, options: DynamicOptions) -> lis
     """The problem's pairs plus every pair within collision_activation at the iterate `xs`, or None
     when every pair within collision_margin there already has a barrier."""
     configurations = [x[: dp.model.nq] for x in xs]
-    violated = builder.pairs_at(configurations, within=options.collision_margin)
+    distances = builder.pair_distances(configurations)
+    violated = builder.pairs_within(distances, options.collision_margin)
     if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
         return None
-    return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_at(configurations))]
+    return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_within(distances))]
 
 
 def _preference(outcome: SolveOutcome) -> tuple[int, float]:

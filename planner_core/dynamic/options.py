@@ -128,6 +128,11 @@ class DynamicOptions:
             and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
             the warm-up reaches a feasible iterate in ~25 on G1, ~60 on ergoCub (measured). The collision
             pairs are re-chosen at the warm-up's iterate (see collision_rounds).
+    warmup_relative_stop: 5e-2 (it was 1e-2): the full problem reshapes the iterate anyway, so the
+            warm-up's fine convergence was wasted. Measured on the knee-knocker: G1 30 iterations
+            instead of 33, Valkyrie 43 instead of 44, ergoCub 74 instead of 92, every check passing
+            (ergoCub friction 9.1e-4 m g, against 3.9e-4); 1e-1 gave the same; at 3e-3 G1 took 36
+            and friction failed at 1.6e-3.
     max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
             limit is checked after every iteration.
     threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
@@ -172,7 +177,7 @@ class DynamicOptions:
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
     warmup_scale: float = 1e-3
-    warmup_relative_stop: float = 1e-2
+    warmup_relative_stop: float = 5e-2
     initial_guess: str = "ik"
     max_iterations: int = 300
     time_limit_s: float = 600.0

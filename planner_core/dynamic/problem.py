@@ -414,12 +414,24 @@ class ProblemBuilder:
     def pairs_at(self, configurations, within: float | None = None) -> list[list]:
         """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:
         collision_activation) at the given configurations, skipping a foot on a surface of that obstacle."""
+        return self.pairs_within(self.pair_distances(configurations), within)
+
+    def pairs_within(self, distances, within: float | None = None) -> list[list]:
+        """Per node, the pairs whose distance in `distances` (from pair_distances) is below `within` m
+        (default: collision_activation)."""
         within = self.options.collision_activation if within is None else within
+        everything = self._every_pair()
+        return [[everything[k] for k in np.flatnonzero(d < within)] if d is not None else [] for d in distances]
+
+    def pair_distances(self, configurations) -> list:
+        """Per node, the signed distance (m) of every (shape, obstacle) pair at its configuration, +inf
+        for a foot's shapes on an obstacle whose top that foot stands on (the contact, not a
+        collision); None at impulse and terminal nodes and without shapes or configurations."""
         nodes = self.nodes
-        out = [[] for _ in nodes]
+        out = [None for _ in nodes]
         if not self.shapes or configurations is None:
             return out
-        everything = [(i, j) for i in range(len(self.shapes)) for j in range(len(self.obstacles))]
+        everything = self._every_pair()
         probe = distance_residual(self.state, self.nu, self.shapes, self.obstacles, everything)
         shape_of = np.array([i for i, _ in everything])
         obstacle_of = np.array([j for _, j in everything])
@@ -429,15 +441,18 @@ class ProblemBuilder:
             if node.kind != "running":
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
-            near = np.asarray(probe.distances(data)) < within
+            distances = np.asarray(probe.distances(data))
             for foot in node.contacts:
                 if foot in FEET:   # a sole resting on an obstacle's top is the contact, not a collision
                     surface = self.kin.planned.contacts[node.segment][foot]
                     supports = np.array([np.max(obs.vertices @ surface.normal) >= float(surface.point @ surface.normal) - 1e-3
                                          for obs in self.scene.obstacles])
-                    near &= ~(foot_shapes[foot][shape_of] & supports[obstacle_of])
-            out[index] = [everything[k] for k in np.flatnonzero(near)]
+                    distances[foot_shapes[foot][shape_of] & supports[obstacle_of]] = np.inf
+            out[index] = distances
         return out
+
+    def _every_pair(self) -> list[tuple[int, int]]:
+        return [(i, j) for i in range(len(self.shapes)) for j in range(len(self.obstacles))]
 
     def _chain_below(self, frame_id: int) -> set[int]:
         """Joints from the foot frame's parent joint back to (excluding) the knee: the foot's own links."""
