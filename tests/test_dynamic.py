@@ -466,6 +466,52 @@ def test_distance_residual_matches_coal_and_finite_differences():
     assert np.allclose(Rx, numeric, atol=1e-5), np.abs(Rx - numeric).max()
 
 
+def test_bounded_distance_residual_gives_the_exact_barrier():
+    """With exact_below, pairs surely farther skip coal: their value is a lower bound above exact_below
+    and their Jacobian row is zero, so a barrier acting below exact_below gets the same cost, gradient
+    and Hessian as from exact distances (every shape against every obstacle, at random poses)."""
+    import crocoddyl
+    import pinocchio as pin
+
+    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
+    from planner_core.dynamic.problem import model_with_soles
+
+    robot, scene = load_robot("g1"), load_scene("knee_knocker")
+    model, _ = model_with_soles(robot)
+    state = crocoddyl.StateMultibody(model)
+    nu = model.nv - 6
+    shapes, obstacles = robot_shapes(robot), obstacle_shapes(scene)
+    pairs = [(i, j) for i in range(len(shapes)) for j in range(len(obstacles))]
+    margin = 0.02
+    barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(np.full(len(pairs), margin),
+                                                                                   np.full(len(pairs), 1e10)))
+    costs = {bound: crocoddyl.CostModelResidual(state, barrier, distance_residual(state, nu, shapes, obstacles, pairs, bound))
+             for bound in (np.inf, margin)}
+    rng = np.random.default_rng(5)
+    skipped = 0
+    for trial in range(6):
+        q = robot.q0.copy()
+        q[:3] += [0.25 + 0.04 * trial, rng.uniform(-0.05, 0.05), -0.1 * (trial % 2)]   # into the doorway, crouched
+        q[7:] += rng.uniform(-0.4, 0.4, size=model.nv - 6)
+        x = np.concatenate([q, np.zeros(model.nv)])
+        out = {}
+        for bound, cost in costs.items():
+            pdata = model.createData()
+            pin.computeAllTerms(model, pdata, q, np.zeros(model.nv))
+            data = cost.createData(crocoddyl.DataCollectorMultibody(pdata))
+            cost.calc(data, x, np.zeros(nu))
+            cost.calcDiff(data, x, np.zeros(nu))
+            out[bound] = (np.array(data.residual.r), data.cost, np.array(data.Lx), np.array(data.Lxx))
+        exact, bounded = out[np.inf][0], out[margin][0]
+        assert np.all(bounded <= exact + 1e-12)                       # a lower bound ...
+        assert np.all((bounded == exact) | (bounded > margin))        # ... taken only beyond the margin
+        assert np.any(exact < margin)                                 # the barrier does act at these poses
+        skipped += int(np.sum(bounded != exact))
+        assert out[margin][1] == pytest.approx(out[np.inf][1], rel=1e-12, abs=1e-15)
+        assert np.allclose(out[margin][2], out[np.inf][2], atol=1e-12) and np.allclose(out[margin][3], out[np.inf][3], atol=1e-12)
+    assert skipped > len(pairs)        # and most far pairs skip coal
+
+
 def test_distance_residual_rejects_bad_indices():
     import crocoddyl
 

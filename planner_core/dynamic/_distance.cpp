@@ -6,6 +6,12 @@
 // point p towards the obstacle and J_p the world-frame linear Jacobian of p moving with its joint
 // (LOCAL_WORLD_ALIGNED joint Jacobian shifted to p). Only the q part of Rx is non-zero.
 //
+// Pairs that are surely far skip coal: with `exact_below` (m), a pair whose cheap lower bound (the
+// distance from the shape's bounding sphere to the obstacle's world box) exceeds exact_below gets that
+// bound as its value and a zero Jacobian row. A barrier that acts only below exact_below (the dynamic
+// stage passes its collision margin) then sees the same cost and derivatives as with exact distances,
+// at about half the pairs' GJK calls on the knee-knocker crossings (measured). `distances` is always exact.
+//
 // The action models that own this residual run pinocchio::computeAllTerms before the costs, so
 // data.oMi and data.J are current when calc and calcDiff are called (as for Crocoddyl's own frame
 // residuals). Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
@@ -44,6 +50,8 @@ struct RobotShape {
   pinocchio::JointIndex joint;
   pinocchio::SE3 placement;  // shape frame in its joint frame
   std::shared_ptr<coal::CollisionGeometry> geometry;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // bounding sphere, shape frame (set by the residual)
+  double radius = 0.0;
 };
 
 struct Pair {
@@ -70,12 +78,13 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   ResidualModelShapeDistance(std::shared_ptr<StateMultibody> state, std::size_t nu,
                              std::vector<RobotShape> shapes,
                              std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles,
-                             std::vector<Pair> pairs)
+                             std::vector<Pair> pairs, double exact_below)
       : ResidualModelAbstract(state, pairs.size(), nu, true, false, false),
         model_(state->get_pinocchio()),
         shapes_(std::move(shapes)),
         obstacles_(std::move(obstacles)),
-        pairs_(std::move(pairs)) {
+        pairs_(std::move(pairs)),
+        exact_below_(exact_below) {
     for (const Pair& pair : pairs_) {
       if (pair.shape >= shapes_.size() || pair.obstacle >= obstacles_.size()) {
         throw std::invalid_argument("ResidualModelShapeDistance: pair index out of range");
@@ -90,12 +99,27 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     for (const auto& obstacle : obstacles_) {
       if (!obstacle) throw std::invalid_argument("ResidualModelShapeDistance: empty obstacle geometry");
     }
+    for (RobotShape& shape : shapes_) {  // coal's local box: its centre and half diagonal bound the shape
+      shape.geometry->computeLocalAABB();
+      shape.centre = shape.geometry->aabb_center;
+      shape.radius = shape.geometry->aabb_radius;
+    }
+    for (const auto& obstacle : obstacles_) {
+      obstacle->computeLocalAABB();
+      boxes_.push_back(obstacle->aabb_local);
+    }
   }
 
   void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
             const Eigen::Ref<const Eigen::VectorXd>&) override {
     ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const double bound = lower_bound(i, d->pinocchio->oMi);
+      if (bound > exact_below_) {  // surely beyond the barrier: no coal call, no gradient
+        d->r[i] = bound;
+        d->normals.row(i).setZero();
+        continue;
+      }
       d->r[i] = pair_distance(i, d->pinocchio->oMi, d->result);
       const Eigen::Vector3d p1 = d->result.nearest_points[0];
       Eigen::Vector3d normal = d->result.normal;
@@ -131,10 +155,11 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     const Eigen::Index nv = model_->nv;
     d->Rx.setZero();
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const Eigen::Vector3d n = d->normals.row(i).transpose();
+      if (n.isZero()) continue;  // a pair beyond exact_below (calc): its row stays zero
       const RobotShape& shape = shapes_[pairs_[i].shape];
       d->jacobian.setZero();
       pinocchio::getJointJacobian(*model_, *d->pinocchio, shape.joint, pinocchio::LOCAL_WORLD_ALIGNED, d->jacobian);
-      const Eigen::Vector3d n = d->normals.row(i).transpose();
       const Eigen::Vector3d r = d->points.row(i).transpose() - d->pinocchio->oMi[shape.joint].translation();
       // point velocity = v_joint + w x r  =>  n . (v + w x r) = n . v + (r x n) . w
       const Eigen::Vector3d rxn = r.cross(n);
@@ -158,6 +183,16 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   std::size_t pair_count() const { return pairs_.size(); }
 
  private:
+  /// A lower bound (m) of pair i's distance: from the shape's bounding sphere to the obstacle's box.
+  template <typename Placements>
+  double lower_bound(std::size_t i, const Placements& oMi) const {
+    const RobotShape& shape = shapes_[pairs_[i].shape];
+    const Eigen::Vector3d centre = oMi[shape.joint].act(shape.placement.act(shape.centre));
+    const coal::AABB& box = boxes_[pairs_[i].obstacle];
+    const Eigen::Vector3d outside = (box.min_ - centre).cwiseMax(centre - box.max_).cwiseMax(0.0);
+    return outside.norm() - shape.radius;
+  }
+
   template <typename Placements>
   double pair_distance(std::size_t i, const Placements& oMi, coal::DistanceResult& result) const {
     const RobotShape& shape = shapes_[pairs_[i].shape];
@@ -172,6 +207,8 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   std::vector<RobotShape> shapes_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles_;
   std::vector<Pair> pairs_;
+  double exact_below_;
+  std::vector<coal::AABB> boxes_;  // obstacles' world boxes
   coal::DistanceRequest request_;
   coal::Transform3s identity_;
 };
@@ -192,12 +229,14 @@ ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance*
   jacobian.setZero();
 }
 
-// Python: ShapeDistanceResidual(state, nu, shapes, obstacles, pairs) with
-//   shapes    = [(joint index, pinocchio.SE3 placement in the joint frame, coal geometry), ...]
-//   obstacles = [coal geometry in world coordinates, ...]
-//   pairs     = [(shape index, obstacle index), ...]
+// Python: ShapeDistanceResidual(state, nu, shapes, obstacles, pairs, exact_below) with
+//   shapes      = [(joint index, pinocchio.SE3 placement in the joint frame, coal geometry), ...]
+//   obstacles   = [coal geometry in world coordinates, ...]
+//   pairs       = [(shape index, obstacle index), ...]
+//   exact_below = distance (m) above which a pair surely beyond it is bounded, not computed (inf: never)
 std::shared_ptr<ResidualModelShapeDistance> make_residual(std::shared_ptr<StateMultibody> state, std::size_t nu,
-                                                          bp::object shapes, bp::object obstacles, bp::object pairs) {
+                                                          bp::object shapes, bp::object obstacles, bp::object pairs,
+                                                          double exact_below) {
   std::vector<RobotShape> robot_shapes;
   for (bp::ssize_t i = 0; i < bp::len(shapes); ++i) {
     bp::object item = shapes[i];
@@ -217,7 +256,7 @@ std::shared_ptr<ResidualModelShapeDistance> make_residual(std::shared_ptr<StateM
     index_pairs.push_back(Pair{bp::extract<std::size_t>(item[0]), bp::extract<std::size_t>(item[1])});
   }
   return std::make_shared<ResidualModelShapeDistance>(state, nu, std::move(robot_shapes), std::move(obstacle_geometries),
-                                                      std::move(index_pairs));
+                                                      std::move(index_pairs), exact_below);
 }
 
 }  // namespace mcplan
@@ -231,7 +270,7 @@ BOOST_PYTHON_MODULE(_distance) {
       "ShapeDistanceResidual",
       "Signed coal distances (m) between robot shapes and fixed obstacles, one per pair (compiled).", bp::no_init)
       .def("__init__", bp::make_constructor(&mcplan::make_residual, bp::default_call_policies(),
-                                            bp::args("state", "nu", "shapes", "obstacles", "pairs")))
+                                            bp::args("state", "nu", "shapes", "obstacles", "pairs", "exact_below")))
       .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count)
       .def("distances", &mcplan::ResidualModelShapeDistance::distances, bp::args("self", "data"),
            "Signed distance (m) of every pair at the joint placements of a pinocchio.Data (after forwardKinematics).");

@@ -16,6 +16,7 @@ per FDDP iteration of the G1 crossing. It is still only attached to knots where 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import coal
@@ -85,8 +86,11 @@ def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-def distance_residual(state, nu: int, shapes, obstacles, pairs):
+def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: float = math.inf):
     """The compiled residual (see the module docstring): signed distances (m) of `pairs`, each
-    (index into `shapes`, index into `obstacles`); `obstacles` as from obstacle_shapes."""
+    (index into `shapes`, index into `obstacles`); `obstacles` as from obstacle_shapes. A pair whose
+    cheap lower bound exceeds `exact_below` (m) takes that bound, with a zero Jacobian row, instead
+    of coal's distance: exact for a barrier that acts only below it (its `distances` stay exact)."""
     return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
-                                           [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs])
+                                           [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs],
+                                           float(exact_below))

@@ -317,7 +317,8 @@ class ProblemBuilder:
     def _collision(self, costs, pairs):
         if not pairs:
             return
-        residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, pairs)
+        # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
+        residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, pairs, self.options.collision_margin)
         lb = np.full(len(pairs), self.options.collision_margin)
         ub = np.full(len(pairs), BIG)
         self._add(costs, "collision", residual, self.w.collision,

@@ -25,22 +25,28 @@ FACE_ORDER = ((2, 1), (2, -1), (0, 1), (0, -1), (1, 1), (1, -1))
 def box_in_polytope(A: np.ndarray, b: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) of an axis-aligned box inside {x: A x <= b} that contains `point` (which must be
     inside). A point on the boundary gives a box that is flat along the blocking rows."""
-    point = np.asarray(point, dtype=float)
-    slack = np.maximum(b - A @ point, 0.0)
-    half = min(MAX_EXTENT, float(np.min(slack / np.maximum(np.abs(A).sum(axis=1), 1e-12))))
-    lo, hi = point - half, point + half
+    lo, hi = boxes_in_polytope(A, b, np.asarray(point, dtype=float)[None, :])
+    return lo[0], hi[0]
+
+
+def boxes_in_polytope(A: np.ndarray, b: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """box_in_polytope for every row of `points` (n × 3) at once: (lo, hi), each n × 3."""
+    points = np.asarray(points, dtype=float)
+    slack = np.maximum(b[None, :] - points @ A.T, 0.0)                          # n × rows
+    half = np.minimum(MAX_EXTENT, np.min(slack / np.maximum(np.abs(A).sum(axis=1), 1e-12), axis=1))
+    lo, hi = points - half[:, None], points + half[:, None]
     for axis, side in FACE_ORDER:
-        worst = np.maximum(A * lo, A * hi).sum(axis=1)           # max of each row over the box
-        room = b - worst
+        worst = np.maximum(A[None] * lo[:, None, :], A[None] * hi[:, None, :]).sum(axis=2)   # max of each row over each box
+        room = b[None, :] - worst
         rate = A[:, axis] * side                                 # growth of each row per metre pushed
         pushing = rate > 1e-12
-        step = float(np.min(room[pushing] / rate[pushing])) if np.any(pushing) else np.inf
-        limit = MAX_EXTENT - (hi[axis] - point[axis] if side > 0 else point[axis] - lo[axis])
-        step = max(0.0, min(step, limit))
+        step = np.min(room[:, pushing] / rate[pushing], axis=1) if np.any(pushing) else np.full(len(points), np.inf)
+        grown = hi[:, axis] - points[:, axis] if side > 0 else points[:, axis] - lo[:, axis]
+        step = np.maximum(0.0, np.minimum(step, MAX_EXTENT - grown))
         if side > 0:
-            hi[axis] += step
+            hi[:, axis] += step
         else:
-            lo[axis] -= step
+            lo[:, axis] -= step
     return lo, hi
 
 
@@ -51,9 +57,11 @@ def frame_boxes(kin_plan, frame: str, times: np.ndarray) -> tuple[np.ndarray, np
     if not all(0 <= p.region < len(kin_plan.regions) for p in trajectory.pieces):
         return None
     points = trajectory.position(times)
+    pieces = [next((i for i, p in enumerate(trajectory.pieces) if p.t0 - 1e-9 <= t <= p.t1 + 1e-9), len(trajectory.pieces) - 1)
+              for t in times]
     lo, hi = np.empty_like(points), np.empty_like(points)
-    for k, (t, point) in enumerate(zip(times, points)):
-        piece = next((p for p in trajectory.pieces if p.t0 - 1e-9 <= t <= p.t1 + 1e-9), trajectory.pieces[-1])
-        region = kin_plan.regions[piece.region]
-        lo[k], hi[k] = box_in_polytope(region.A, region.b, point)
+    for index in set(pieces):
+        rows = np.flatnonzero(np.array(pieces) == index)
+        region = kin_plan.regions[trajectory.pieces[index].region]
+        lo[rows], hi[rows] = boxes_in_polytope(region.A, region.b, points[rows])
     return lo, hi
