@@ -42,6 +42,8 @@ class FrameFollower:
         self.rotations = {f: self.data.oMf[robot.frame_ids[f]].rotation.copy() for f in ("T", *FEET)}
         self.lower = robot.position_lower
         self.upper = robot.position_upper
+        self.posture_rows = IK_POSTURE * np.eye(self.model.nv)
+        self.damping = IK_DAMPING * np.eye(self.model.nv)
 
     def solve(self, q: np.ndarray, references: Mapping[str, np.ndarray], contacts=(), iterations: int = IK_ITERATIONS,
               bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
@@ -51,8 +53,7 @@ class FrameFollower:
         lower, upper = (self.lower, self.upper) if bounds is None else bounds
         q = np.array(q, dtype=float)
         for _ in range(iterations):
-            pin.forwardKinematics(model, data, q)
-            pin.computeJointJacobians(model, data, q)
+            pin.computeJointJacobians(model, data, q)     # also the joint placements
             pin.updateFramePlacements(model, data)
             rows, errors = [], []
             for frame in FRAMES:
@@ -65,11 +66,11 @@ class FrameFollower:
                     R = data.oMf[fid].rotation
                     rows.append(w * J[3:])
                     errors.append(w * (R @ pin.log3(R.T @ self.rotations[frame])))
-            rows.append(IK_POSTURE * np.eye(model.nv))
+            rows.append(self.posture_rows)
             errors.append(IK_POSTURE * pin.difference(model, q, self.q_standing))
             A = np.vstack(rows)
             e = np.concatenate(errors)
-            dq = np.linalg.solve(A.T @ A + IK_DAMPING * np.eye(model.nv), A.T @ e)
+            dq = np.linalg.solve(A.T @ A + self.damping, A.T @ e)
             step = np.linalg.norm(dq)
             if step > IK_MAX_STEP:
                 dq *= IK_MAX_STEP / step

@@ -389,6 +389,8 @@ def test_bad_options_name_the_field():
         DynamicOptions(initial_guess="zero")
     with pytest.raises(SpecError, match="knots"):
         DynamicOptions(knots=(10, 1))
+    with pytest.raises(SpecError, match="collision_activation"):
+        DynamicOptions(collision_margin=0.05, collision_activation=0.04)
     options = DynamicOptions(knots=(5, 6), friction={"ground": 0.8})
     assert DynamicOptions.from_dict(json.loads(json.dumps(options.to_dict()))) == options
     assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction
@@ -505,6 +507,9 @@ def test_bounded_distance_residual_gives_the_exact_barrier():
         exact, bounded = out[np.inf][0], out[margin][0]
         assert np.all(bounded <= exact + 1e-12)                       # a lower bound ...
         assert np.all((bounded == exact) | (bounded > margin))        # ... taken only beyond the margin
+        probe = costs[np.inf].residual                                # the same for the pair-choosing distances
+        assert np.array_equal(np.asarray(probe.distances(pdata)), exact)
+        assert np.array_equal(np.asarray(probe.distances(pdata, margin)), bounded)
         assert np.any(exact < margin)                                 # the barrier does act at these poses
         skipped += int(np.sum(bounded != exact))
         assert out[margin][1] == pytest.approx(out[np.inf][1], rel=1e-12, abs=1e-15)

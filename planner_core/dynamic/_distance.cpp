@@ -10,7 +10,8 @@
 // distance from the shape's bounding sphere to the obstacle's world box) exceeds exact_below gets that
 // bound as its value and a zero Jacobian row. A barrier that acts only below exact_below (the dynamic
 // stage passes its collision margin) then sees the same cost and derivatives as with exact distances,
-// at about half the pairs' GJK calls on the knee-knocker crossings (measured). `distances` is always exact.
+// at about half the pairs' GJK calls on the knee-knocker crossings (measured). `distances` is exact
+// unless given its own exact_below.
 //
 // The action models that own this residual run pinocchio::computeAllTerms before the costs, so
 // data.oMi and data.J are current when calc and calcDiff are called (as for Crocoddyl's own frame
@@ -32,6 +33,7 @@
 #include <crocoddyl/multibody/data/multibody.hpp>
 #include <crocoddyl/multibody/states/multibody.hpp>
 
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <vector>
@@ -137,11 +139,15 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     }
   }
 
-  /// Every pair's signed distance (m) at the joint placements of `data` (for choosing pairs).
-  bp::list distances(const pinocchio::DataTpl<double>& data) const {
+  /// Every pair's signed distance (m) at the joint placements of `data` (for choosing pairs); a pair
+  /// whose lower bound exceeds `exact_below` (m) gets the bound instead (the default, inf: none does).
+  bp::list distances(const pinocchio::DataTpl<double>& data, double exact_below) const {
     bp::list out;
     coal::DistanceResult result;
-    for (std::size_t i = 0; i < pairs_.size(); ++i) out.append(pair_distance(i, data.oMi, result));
+    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const double bound = lower_bound(i, data.oMi);
+      out.append(bound > exact_below ? bound : pair_distance(i, data.oMi, result));
+    }
     return out;
   }
 
@@ -272,6 +278,8 @@ BOOST_PYTHON_MODULE(_distance) {
       .def("__init__", bp::make_constructor(&mcplan::make_residual, bp::default_call_policies(),
                                             bp::args("state", "nu", "shapes", "obstacles", "pairs", "exact_below")))
       .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count)
-      .def("distances", &mcplan::ResidualModelShapeDistance::distances, bp::args("self", "data"),
-           "Signed distance (m) of every pair at the joint placements of a pinocchio.Data (after forwardKinematics).");
+      .def("distances", &mcplan::ResidualModelShapeDistance::distances,
+           (bp::arg("self"), bp::arg("data"), bp::arg("exact_below") = std::numeric_limits<double>::infinity()),
+           "Signed distance (m) of every pair at the joint placements of a pinocchio.Data (after forwardKinematics); "
+           "a pair whose cheap lower bound exceeds exact_below (m) gets that bound instead.");
 }

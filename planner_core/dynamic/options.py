@@ -197,6 +197,10 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "dt", "must be positive")
         if self.knots is not None and any(int(k) < 2 for k in self.knots):
             raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
+        if self.collision_margin > self.collision_activation:
+            raise SpecError("DynamicOptions", "collision_activation",
+                            f"{self.collision_activation} m is below collision_margin {self.collision_margin} m: "
+                            "pairs must get their barrier before it acts")
         if self.collision_rounds < 0:
             raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
         if self.plateau_window < 0:

@@ -419,15 +419,18 @@ class ProblemBuilder:
 
     def pairs_within(self, distances, within: float | None = None) -> list[list]:
         """Per node, the pairs whose distance in `distances` (from pair_distances) is below `within` m
-        (default: collision_activation)."""
+        (default, and at most: collision_activation)."""
         within = self.options.collision_activation if within is None else within
+        if within > self.options.collision_activation:
+            raise ValueError("pairs_within: pair_distances is exact only below collision_activation")
         everything = self._every_pair()
         return [[everything[k] for k in np.flatnonzero(d < within)] if d is not None else [] for d in distances]
 
     def pair_distances(self, configurations) -> list:
-        """Per node, the signed distance (m) of every (shape, obstacle) pair at its configuration, +inf
-        for a foot's shapes on an obstacle whose top that foot stands on (the contact, not a
-        collision); None at impulse and terminal nodes and without shapes or configurations."""
+        """Per node, the signed distance (m) of every (shape, obstacle) pair at its configuration (a
+        lower bound beyond collision_activation), +inf for a foot's shapes on an obstacle whose top
+        that foot stands on (the contact, not a collision); None at impulse and terminal nodes and
+        without shapes or configurations."""
         nodes = self.nodes
         out = [None for _ in nodes]
         if not self.shapes or configurations is None:
@@ -437,20 +440,26 @@ class ProblemBuilder:
         shape_of = np.array([i for i, _ in everything])
         obstacle_of = np.array([j for _, j in everything])
         foot_shapes = {f: np.array([s.joint in self._chain_below(self.robot.frame_ids[f]) for s in self.shapes]) for f in FEET}
+        # a sole resting on an obstacle's top is the contact, not a collision
+        resting = {(j, foot): foot_shapes[foot][shape_of] & self._supports(surface)[obstacle_of]
+                   for j, contacts in enumerate(self.kin.planned.contacts) for foot, surface in contacts.items() if foot in FEET}
         data = self.model.createData()
         for index, node in enumerate(nodes):
             if node.kind != "running":
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
-            distances = np.asarray(probe.distances(data))
+            # exact below the largest threshold asked of pairs_within (farther pairs get a lower bound)
+            distances = np.asarray(probe.distances(data, self.options.collision_activation))
             for foot in node.contacts:
-                if foot in FEET:   # a sole resting on an obstacle's top is the contact, not a collision
-                    surface = self.kin.planned.contacts[node.segment][foot]
-                    supports = np.array([np.max(obs.vertices @ surface.normal) >= float(surface.point @ surface.normal) - 1e-3
-                                         for obs in self.scene.obstacles])
-                    distances[foot_shapes[foot][shape_of] & supports[obstacle_of]] = np.inf
+                if foot in FEET:
+                    distances[resting[(node.segment, foot)]] = np.inf
             out[index] = distances
         return out
+
+    def _supports(self, surface) -> np.ndarray:
+        """Per scene obstacle, whether `surface` lies on its top (the obstacle reaches the surface's plane)."""
+        level = float(surface.point @ surface.normal) - 1e-3
+        return np.array([np.max(obs.vertices @ surface.normal) >= level for obs in self.scene.obstacles])
 
     def _every_pair(self) -> list[tuple[int, int]]:
         return [(i, j) for i in range(len(self.shapes)) for j in range(len(self.obstacles))]
