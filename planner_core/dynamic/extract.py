@@ -173,7 +173,8 @@ def measure(dp, kin_plan, robot, scene, shapes, t, q, v, forces, jumps, spans):
 
 def min_clearance(dp, shapes, scene, q) -> tuple[float, str]:
     """Smallest signed distance (m) between the robot's collision shapes and the obstacles over all
-    knots, and its pair (coal, through the compiled residual's every-pair distances)."""
+    knots, and its pair (coal, through the compiled residual's every-pair distances: exact below the
+    best so far, which is all the minimum needs)."""
     if not scene.obstacles or not shapes:
         return float("inf"), ""
     obstacles = obstacle_shapes(scene)
@@ -183,7 +184,7 @@ def min_clearance(dp, shapes, scene, q) -> tuple[float, str]:
     best, pair = float("inf"), ""
     for configuration in q:
         pin.forwardKinematics(dp.model, data, configuration)
-        distances = np.asarray(probe.distances(data))
+        distances = np.asarray(probe.distances(data, best))   # exact wherever it can beat the best so far
         k = int(np.argmin(distances))
         if distances[k] < best:
             best, pair = float(distances[k]), f"{shapes[pairs[k][0]].name}/{obstacles[pairs[k][1]][0]}"

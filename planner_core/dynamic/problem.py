@@ -201,6 +201,7 @@ class ProblemBuilder:
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
         self.weight_scale = 1.0 / (robot.mass * 9.81) ** 2   # force residuals (N) relative to body weight
         self.nodes = build_nodes(kin_plan, options)
+        self._rotations: dict = {}          # surface normal -> surface_rotation (see _surface_rotation)
         times = np.array([n.t for n in self.nodes])
         self.references = {f: kin_plan.trajectories[f].position(times) for f in FRAMES}
 
@@ -247,7 +248,7 @@ class ProblemBuilder:
         planned = self.kin.planned
         for frame in node.contacts:
             surface = planned.contacts[node.segment][frame]
-            R = surface_rotation(surface.normal, self.yaw)
+            R = self._surface_rotation(surface)
             # Euler-discretised contacts drift by O(dt · J̇ v): penalise the contact point's velocity
             velocity = crocoddyl.ResidualModelFrameVelocity(self.state, self.contact_ids[frame], pin.Motion.Zero(),
                                                             pin.LOCAL_WORLD_ALIGNED, self.nu)
@@ -270,6 +271,13 @@ class ProblemBuilder:
                           crocoddyl.ResidualModelContactCoPPosition(self.state, self.contact_ids[frame], support, self.nu),
                           self.w.cop * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(support.lb, support.ub)),
                           contact=True)
+
+    def _surface_rotation(self, surface) -> np.ndarray:
+        """surface_rotation of a contact surface at the start's yaw, computed once per surface normal."""
+        key = tuple(np.asarray(surface.normal, dtype=float))
+        if key not in self._rotations:
+            self._rotations[key] = surface_rotation(surface.normal, self.yaw)
+        return self._rotations[key]
 
     def _tracking(self, costs, node: Node, refs: dict, scale: float = 1.0, terminal: bool = False):
         segment = self.kin.sequence.segments[node.segment]
