@@ -75,6 +75,16 @@ def test_terminal_node_has_no_force_barriers(setup):
     assert all(np.allclose(forces[f"contact_{foot}"].f.vector, 0.0) for foot in ("LF", "RF"))
 
 
+def test_thread_count_reaches_the_problem(setup):
+    """DynamicOptions.threads is Crocoddyl's node-loop thread count, 1 included (its default is one
+    per core)."""
+    from planner_core.dynamic.problem import build_problem
+
+    robot, scene, kin = setup
+    for threads in (1, 2):
+        assert build_problem(kin, robot, scene, replace(OPTIONS, threads=threads)).problem.nthreads == threads
+
+
 def test_hand_cone_axis_follows_the_surface_normal():
     R = surface_rotation(np.array([0.0, -1.0, 0.0]))          # left jamb's inner face
     assert np.allclose(R[:, 2], [0.0, -1.0, 0.0])

@@ -223,7 +223,8 @@ class Workbench:
             return
         self.run_button.disabled = True
         try:
-            options = DynamicOptions.for_robot(self.session.robot)
+            # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
+            options = DynamicOptions.for_robot(self.session.robot, threads=1)
             self.iteration_budget = options.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),

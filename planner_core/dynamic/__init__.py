@@ -95,7 +95,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
                  cancel=None) -> DynamicPlan:
     """Solve the dynamic stage for `kin_plan` (see the module docstring)."""
     options = DynamicOptions.for_robot(robot) if options is None else options
-    set_openmp_threads(options.threads)
+    set_openmp_threads(1)   # Eigen's products stay on one thread (DESIGN.md pitfall); the node loops use options.threads
     started = time.perf_counter()
     deadline = started + options.time_limit_s
     planning = robot.with_locked_joints(options.locked_joints) if options.locked_joints else robot

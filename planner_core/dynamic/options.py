@@ -135,7 +135,12 @@ class DynamicOptions:
             and friction failed at 1.6e-3.
     max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
             limit is checked after every iteration.
-    threads: Crocoddyl's OpenMP threads (1 by default: see DESIGN.md, the 2-core pitfall).
+    threads: Crocoddyl's OpenMP threads for its loops over the nodes (calc, calcDiff); 2, the cores of
+            this machine, by default. Each node is computed alike, so the iterates do not depend on it.
+            Measured on the G1 crossing: 8.7 s against 11.4 s with 1 thread (calcDiff 113 ms against
+            205 ms). Eigen's own products stay on one thread (solve.set_openmp_threads: DESIGN.md's
+            2-core pitfall); the workbench's background job uses 1, since the GUI and its kinematic
+            replans share the machine.
     stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
     relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
             expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
@@ -181,7 +186,7 @@ class DynamicOptions:
     initial_guess: str = "ik"
     max_iterations: int = 300
     time_limit_s: float = 600.0
-    threads: int = 1
+    threads: int = 2
     stop_threshold: float = 1e-5
     relative_stop: float = 1e-3
     plateau_window: int = 10

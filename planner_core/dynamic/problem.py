@@ -411,8 +411,7 @@ class ProblemBuilder:
             else:
                 running.append(model)
         problem = crocoddyl.ShootingProblem(self.x0, running, terminal)
-        if self.options.threads > 1:  # this Crocoddyl build has no multithreading: setting 1 only warns
-            problem.nthreads = int(self.options.threads)
+        problem.nthreads = int(self.options.threads)   # Crocoddyl's default is one thread per core
         surfaces = {(j, f): s for j, contacts in enumerate(self.kin.planned.contacts) for f, s in contacts.items()}
         return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
