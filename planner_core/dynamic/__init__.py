@@ -152,5 +152,6 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     return DynamicPlan(
         robot=robot.name, environment=scene.name, t=t, q=q, v=v, tau=tau, contacts=spans,
         forces=MappingProxyType(forces), joint_names=tuple(robot.joint_names),
-        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.armature), report=report, options=MappingProxyType(options.to_dict()),
+        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.armature),   # held joints: a = 0
+        report=report, options=MappingProxyType(options.to_dict()),
     )
