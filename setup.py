@@ -1,7 +1,8 @@
-"""Builds the one compiled piece of mcplan: the coal-distance residual of the dynamic stage
-(planner_core/dynamic/_distance.cpp), against the headers and libraries that the pip packages of
-Pinocchio, Crocoddyl and coal install under site-packages/cmeel.prefix (Eigen comes from cmeel-eigen).
-Everything else is declared in pyproject.toml."""
+"""Builds the two compiled pieces of mcplan, both of the dynamic stage: the coal-distance residual
+(planner_core/dynamic/_distance.cpp) and the FDDP solvers whose backward pass is compiled for the
+building CPU (planner_core/dynamic/_riccati.cpp), against the headers and libraries that the pip
+packages of Pinocchio, Crocoddyl and coal install under site-packages/cmeel.prefix (Eigen comes from
+cmeel-eigen). Everything else is declared in pyproject.toml."""
 
 import sys
 from pathlib import Path
@@ -22,16 +23,34 @@ prefix = cmeel_prefix()
 include = prefix / "include"
 python_tag = f"{sys.version_info.major}{sys.version_info.minor}"
 
-distance = Extension(
-    "planner_core.dynamic._distance",
-    sources=["planner_core/dynamic/_distance.cpp"],
-    # Crocoddyl 3.2.1 includes Pinocchio headers by their pre-4.0 paths, which Pinocchio 4 keeps in deprecated/
-    include_dirs=[str(include), str(include / "pinocchio" / "deprecated"), str(include / "eigen3")],
-    library_dirs=[str(prefix / "lib")],
-    libraries=["crocoddyl", "pinocchio_default", "coal", f"boost_python{python_tag}"],
-    define_macros=[("NDEBUG", None)],
-    extra_compile_args=["-std=c++17", "-O2", "-Wno-deprecated-declarations"],
-    language="c++",
-)
 
-setup(ext_modules=[distance])
+
+def host_vector_flags() -> list[str]:
+    """AVX2 and FMA when this machine's CPU has both (the extension is built where it runs: pip
+    install builds it); Eigen's alignment stays at the 16 bytes of the SSE2-built libraries that the
+    code shares objects with, and the code's own Eigen kernels stay private to it (see _riccati.cpp)."""
+    try:
+        flags = set(Path("/proc/cpuinfo").read_text().split())
+    except OSError:
+        flags = set()
+    if not {"avx2", "fma"} <= flags:
+        return []
+    return ["-mavx2", "-mfma", "-DEIGEN_MAX_ALIGN_BYTES=16", "-fvisibility=hidden", "-fvisibility-inlines-hidden"]
+
+
+def extension(name: str, libraries: list[str], extra: list[str] = ()) -> Extension:
+    return Extension(
+        f"planner_core.dynamic.{name}",
+        sources=[f"planner_core/dynamic/{name}.cpp"],
+        # Crocoddyl 3.2.1 includes Pinocchio headers by their pre-4.0 paths, which Pinocchio 4 keeps in deprecated/
+        include_dirs=[str(include), str(include / "pinocchio" / "deprecated"), str(include / "eigen3")],
+        library_dirs=[str(prefix / "lib")],
+        libraries=libraries + [f"boost_python{python_tag}"],
+        define_macros=[("NDEBUG", None)],
+        extra_compile_args=["-std=c++17", "-O2", "-Wno-deprecated-declarations", *extra],
+        language="c++",
+    )
+
+
+setup(ext_modules=[extension("_distance", ["crocoddyl", "pinocchio_default", "coal"]),
+                   extension("_riccati", ["crocoddyl", "pinocchio_default"], host_vector_flags())])

@@ -22,6 +22,7 @@ import crocoddyl
 import numpy as np
 
 from ..errors import SolverError
+from . import _riccati   # Crocoddyl's FDDP solvers with the backward pass compiled for this CPU
 
 #: Feasibility gap (Crocoddyl's ffeas) below which an iterate counts as dynamically feasible.
 FEASIBLE_GAP = 1e-9
@@ -121,7 +122,7 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
     options.max_iterations and the deadline."""
     start = time.perf_counter()
     deadline = start + options.time_limit_s if deadline is None else deadline
-    solver = crocoddyl.SolverBoxFDDP(dp.problem) if dp.solver == "boxfddp" else crocoddyl.SolverFDDP(dp.problem)
+    solver = _riccati.SolverBoxFDDP(dp.problem) if dp.solver == "boxfddp" else _riccati.SolverFDDP(dp.problem)
     if dp.solver == "boxfddp":
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
