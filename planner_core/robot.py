@@ -19,6 +19,8 @@ Profile fields (see robots/*.toml for commented examples):
   [reach] samples, planes, seed               see planner_core.reach
   [dynamic_weights] NAME = value              this robot's dynamic-stage cost weights (names of
       planner_core.dynamic.options.DynamicWeights; the rest keep their defaults)
+  [dynamic_options] NAME = value              this robot's other dynamic-stage defaults (fields of
+      planner_core.dynamic.options.DynamicOptions but weights and locked_joints, which have the keys above)
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -85,8 +87,8 @@ class Robot:
     velocity (rad/s), torque (N·m). `sole_offset[f]` runs from foot frame f to the centre of its sole
     patch (m, world axes of `q0`); `sole_half_extents[f]` are the patch's half length (x) and half width
     (y) in the foot's axes. `clearance[f]` is the radius (m) of the link around planned frame f.
-    `source_digest` is the SHA-256 of the parsed profile (not its comments, nor `[dynamic_weights]`) and of
-    the model files as loaded: it keys derived caches.
+    `source_digest` is the SHA-256 of the parsed profile (not its comments, nor the dynamic stage's keys:
+    _NOT_DIGESTED) and of the model files as loaded: it keys derived caches.
     """
 
     name: str
@@ -111,6 +113,7 @@ class Robot:
     reach: ReachOptions
     dynamic_weights: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     dynamic_locked_joints: tuple[str, ...] = ()
+    dynamic_options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
     def create_data(self) -> pin.Data:
         return self.model.createData()
@@ -217,7 +220,8 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
     root = Fields(read_toml(path), path)
     root.reject_unknown(
         {"name", "description", "model", "urdf", "package_dirs", "locked_joints", "dynamic_locked_joints", "extra_frames",
-         "frames", "standing", "limits", "clearance", "reach", "dynamic_weights"}
+         "frames", "standing", "limits", "clearance", "reach", "dynamic_weights",
+         "dynamic_options"}
     )
     clearance = _read_clearance(root.table_of("clearance"))
     reach = _read_reach(root.table_of("reach", {}))
@@ -255,11 +259,13 @@ def load_robot(name_or_path: str | Path, search_path: str | Path | Sequence[str 
         reach=reach,
         dynamic_weights=MappingProxyType(_read_weights(root.table_of("dynamic_weights", {}))),
         dynamic_locked_joints=_joint_selection(root, "dynamic_locked_joints", model),
+        # names and values are checked where they are used (DynamicOptions.for_robot), as for the weights
+        dynamic_options=MappingProxyType(dict(root.table_of("dynamic_options", {}).table)),
     )
 
 
 #: Profile tables that no derived cache depends on: tuning them keeps the reach polytopes.
-_NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints")
+_NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints", "dynamic_options")
 
 
 def _source_digest(profile: Mapping, model_files: tuple[Path, ...]) -> str:

@@ -425,6 +425,27 @@ def test_robot_profile_weights_reach_the_options(tmp_path):
     assert error.value.field == "dynamic_weights.cop"
 
 
+def test_robot_profile_options_reach_the_options(tmp_path):
+    """`[dynamic_options]`: the robot's own defaults of DynamicOptions fields; bad names and values are
+    SpecErrors naming the profile's field."""
+    from planner_core.robot import robots_dir
+
+    text = (robots_dir() / "g1.toml").read_text()
+    path = tmp_path / "g1.toml"
+    path.write_text(text + "\n[dynamic_options]\ncollision_margin = 0.03\ndt = 0.05\n")
+    robot = load_robot(path)
+    options = DynamicOptions.for_robot(robot, dt=0.045)
+    assert options.collision_margin == 0.03 and options.dt == 0.045                # the call's changes win
+    assert options.locked_joints == robot.dynamic_locked_joints
+    assert robot.source_digest == load_robot("g1").source_digest                   # the reach cache stays valid
+    for table, field in (("weights = 1", "dynamic_options.weights"), ("colision_margin = 0.03", "dynamic_options.colision_margin"),
+                         ("dt = -0.04", "dynamic_options.dt"), ('dt = "fast"', "dynamic_options")):
+        path.write_text(text + f"\n[dynamic_options]\n{table}\n")
+        with pytest.raises(SpecError) as error:
+            DynamicOptions.for_robot(load_robot(path))
+        assert error.value.field == field and str(path) in str(error.value)
+
+
 def test_distance_residual_matches_coal_and_finite_differences():
     """The compiled coal-distance residual, used as Crocoddyl uses it (inside a CostModelResidual),
     against coal.distance called directly from Python, and its Jacobian against central differences."""

@@ -224,12 +224,24 @@ class DynamicOptions:
     @classmethod
     def for_robot(cls, robot, **changes) -> "DynamicOptions":
         """The defaults with the robot profile's `[dynamic_weights]` (the paper tuned its weights per
-        robot too) and `dynamic_locked_joints`, then `changes` (option fields)."""
+        robot too), `dynamic_locked_joints` and `[dynamic_options]`, then `changes` (option fields)."""
         known = {f.name for f in fields(DynamicWeights)}
         for name in robot.dynamic_weights:
             if name not in known:
                 raise SpecError(robot.profile_path, f"dynamic_weights.{name}", f"unknown weight (known: {', '.join(sorted(known))})")
-        defaults = cls(weights=DynamicWeights(**robot.dynamic_weights), locked_joints=robot.dynamic_locked_joints)
+        settable = {f.name for f in fields(cls)} - {"weights", "locked_joints"}
+        for name in robot.dynamic_options:
+            if name not in settable:
+                hint = {"weights": " (use [dynamic_weights])", "locked_joints": " (use dynamic_locked_joints)"}.get(name, "")
+                raise SpecError(robot.profile_path, f"dynamic_options.{name}",
+                                f"not a profile option{hint} (known: {', '.join(sorted(settable))})")
+        try:
+            defaults = cls(weights=DynamicWeights(**robot.dynamic_weights), locked_joints=robot.dynamic_locked_joints,
+                           **robot.dynamic_options)
+        except SpecError as error:   # a value refused by __post_init__: name the profile's field
+            raise SpecError(robot.profile_path, f"dynamic_options.{error.field}", error.problem) from None
+        except (TypeError, ValueError) as error:
+            raise SpecError(robot.profile_path, "dynamic_options", f"a value of the wrong type: {error}") from None
         return replace(defaults, **changes)
 
     def mu(self, surface_name: str) -> float:
