@@ -1,6 +1,6 @@
-"""Builds the two compiled pieces of mcplan, both of the dynamic stage: the coal-distance residual
-(planner_core/dynamic/_distance.cpp) and the FDDP solvers whose backward pass is compiled for the
-building CPU (planner_core/dynamic/_riccati.cpp), against the headers and libraries that the pip
+"""Builds the compiled pieces of mcplan: the inverse kinematics (planner_core/_ik.cpp), and for the
+dynamic stage the coal-distance residual (planner_core/dynamic/_distance.cpp) and the FDDP solvers
+whose backward pass is compiled for the building CPU (planner_core/dynamic/_riccati.cpp), against the headers and libraries that the pip
 packages of Pinocchio, Crocoddyl and coal install under site-packages/cmeel.prefix (Eigen comes from
 cmeel-eigen). Everything else is declared in pyproject.toml."""
 
@@ -38,10 +38,11 @@ def host_vector_flags() -> list[str]:
     return ["-mavx2", "-mfma", "-DEIGEN_MAX_ALIGN_BYTES=16", "-fvisibility=hidden", "-fvisibility-inlines-hidden"]
 
 
-def extension(name: str, libraries: list[str], extra: list[str] = ()) -> Extension:
+def extension(source: str, libraries: list[str], extra: list[str] = ()) -> Extension:
+    """The module built from `source` (a .cpp path in the project)."""
     return Extension(
-        f"planner_core.dynamic.{name}",
-        sources=[f"planner_core/dynamic/{name}.cpp"],
+        source.removesuffix(".cpp").replace("/", "."),
+        sources=[source],
         # Crocoddyl 3.2.1 includes Pinocchio headers by their pre-4.0 paths, which Pinocchio 4 keeps in deprecated/
         include_dirs=[str(include), str(include / "pinocchio" / "deprecated"), str(include / "eigen3")],
         library_dirs=[str(prefix / "lib")],
@@ -52,5 +53,6 @@ def extension(name: str, libraries: list[str], extra: list[str] = ()) -> Extensi
     )
 
 
-setup(ext_modules=[extension("_distance", ["crocoddyl", "pinocchio_default", "coal"]),
-                   extension("_riccati", ["crocoddyl", "pinocchio_default"], host_vector_flags())])
+setup(ext_modules=[extension("planner_core/_ik.cpp", ["pinocchio_default"]),
+                   extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
+                   extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags())])

@@ -5,7 +5,9 @@ Damped Gauss-Newton on Pinocchio frame Jacobians (world-aligned): every planned 
 reference position (weights below; contact frames count three times), torso and feet kept at their
 standing orientation, a small pull towards the standing posture, joints clipped to their limits (or
 to tighter bounds per call: the dynamic stage's guess keeps inside its barriers' bounds and its
-joint speeds below their limits).
+joint speeds below their limits). Each step solves (A^T A + IK_DAMPING I) dq = A^T e for the stacked
+weighted rows A and errors e, dq capped at IK_MAX_STEP; at most IK_ITERATIONS steps, fewer once
+|dq| < 1e-6. The steps run compiled (_ik.cpp, built by setup.py).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from . import _ik
 from .sequence import FEET, FRAMES
 
 IK_ITERATIONS = 15
@@ -27,58 +30,31 @@ CONTACT_GAIN = 3.0
 
 
 class FrameFollower:
-    """IK for one robot model, kept between calls (warm starts, cached standing orientations).
+    """IK for one robot model, kept between calls (cached standing orientations and frame table).
 
     `model` may be a copy of robot.model with frames appended (the planned frame ids stay valid).
-    Create one per thread: it owns its pin.Data.
+    The Gauss-Newton steps run compiled (_ik.cpp), on a pin.Data of their own per call.
     """
 
     def __init__(self, robot, model: pin.Model | None = None, q_standing: np.ndarray | None = None):
         self.robot = robot
         self.model = robot.model if model is None else model
-        self.data = self.model.createData()
+        data = self.model.createData()
         self.q_standing = np.array(robot.q0 if q_standing is None else q_standing, dtype=float)
-        pin.framesForwardKinematics(self.model, self.data, self.q_standing)
-        self.rotations = {f: self.data.oMf[robot.frame_ids[f]].rotation.copy() for f in ("T", *FEET)}
+        pin.framesForwardKinematics(self.model, data, self.q_standing)
+        self.rotations = {f: data.oMf[robot.frame_ids[f]].rotation.copy() for f in ("T", *FEET)}
         self.lower = robot.position_lower
         self.upper = robot.position_upper
-        self.posture_rows = IK_POSTURE * np.eye(self.model.nv)
-        self.damping = IK_DAMPING * np.eye(self.model.nv)
+        # the compiled kernel's frame table: id, weight, keeps its standing rotation; the rotations side by side
+        self._frames = np.array([[robot.frame_ids[f], FRAME_WEIGHTS[f], f in self.rotations] for f in FRAMES], dtype=float)
+        self._rotations = np.hstack([self.rotations.get(f, np.eye(3)) for f in FRAMES])
 
     def solve(self, q: np.ndarray, references: Mapping[str, np.ndarray], contacts=(), iterations: int = IK_ITERATIONS,
               bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """The configuration near `q` whose planned frames best reach `references` (world m), its
         joints within `bounds` (lower, upper; rad; default: the joint limits)."""
-        model, data, robot = self.model, self.data, self.robot
-        lower, upper = (self.lower, self.upper) if bounds is None else bounds
-        q = np.array(q, dtype=float)
-        for _ in range(iterations):
-            pin.computeJointJacobians(model, data, q)     # also the joint placements
-            pin.updateFramePlacements(model, data)
-            rows, errors = [], []
-            for frame in FRAMES:
-                fid = robot.frame_ids[frame]
-                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-                w = FRAME_WEIGHTS[frame] * (CONTACT_GAIN if frame in contacts else 1.0)
-                rows.append(w * J[:3])
-                errors.append(w * (np.asarray(references[frame]) - data.oMf[fid].translation))
-                if frame in self.rotations:
-                    R = data.oMf[fid].rotation
-                    rows.append(w * J[3:])
-                    errors.append(w * (R @ pin.log3(R.T @ self.rotations[frame])))
-            rows.append(self.posture_rows)
-            errors.append(IK_POSTURE * pin.difference(model, q, self.q_standing))
-            A = np.vstack(rows)
-            e = np.concatenate(errors)
-            dq = np.linalg.solve(A.T @ A + self.damping, A.T @ e)
-            step = np.linalg.norm(dq)
-            if step > IK_MAX_STEP:
-                dq *= IK_MAX_STEP / step
-            q = pin.integrate(model, q, dq)
-            q[7:] = np.clip(q[7:], lower, upper)
-            if np.linalg.norm(dq) < 1e-6:
-                break
-        return q
+        one = {f: np.asarray(references[f], dtype=float).reshape(1, 3) for f in FRAMES}
+        return self._follow(q, one, [tuple(contacts)], bounds, None, iterations)[0]
 
     def follow(self, q_start: np.ndarray, references: Mapping[str, np.ndarray], contacts: Sequence = (),
                bounds: tuple[np.ndarray, np.ndarray] | None = None, max_change: np.ndarray | None = None) -> np.ndarray:
@@ -86,17 +62,20 @@ class FrameFollower:
         frames in contact at knot k; each knot warm-starts from the previous one. Joints stay within
         `bounds` (default: the limits) and, with `max_change` (knots × joints, rad), within
         max_change[k] of the previous knot's (q_start's for knot 0)."""
-        count = len(next(iter(references.values())))
-        out = np.zeros((count, self.model.nq))
-        q = np.array(q_start, dtype=float)
+        return self._follow(q_start, references, contacts, bounds, max_change, IK_ITERATIONS)
+
+    def _follow(self, q_start, references, contacts, bounds, max_change, iterations: int) -> np.ndarray:
+        count = len(references[FRAMES[0]])
+        targets = np.hstack([np.asarray(references[f], dtype=float).reshape(count, 3) for f in FRAMES])
+        in_contact = np.array([[f in (contacts[k] if len(contacts) else ()) for f in FRAMES] for k in range(count)], dtype=float)
         lower, upper = (self.lower, self.upper) if bounds is None else bounds
-        for k in range(count):
-            near = (lower, upper)
-            if max_change is not None:   # never empty: q lies within the bounds already
-                near = (np.maximum(lower, q[7:] - max_change[k]), np.minimum(upper, q[7:] + max_change[k]))
-            q = self.solve(q, {f: references[f][k] for f in FRAMES}, contacts[k] if len(contacts) else (), bounds=near)
-            out[k] = q
-        return out
+        joints = self.model.nv - 6
+        change = np.full((count, joints), np.inf) if max_change is None else np.array(max_change, dtype=float)
+        # np.array copies: the Eigen conversion takes only writeable arrays (the robot's bounds are frozen),
+        # and gives back a column-major matrix (flat for one knot) whose rows Pinocchio's bindings refuse
+        return np.ascontiguousarray(_ik.follow(self.model, self._frames, self._rotations, targets, in_contact, np.array(q_start, dtype=float),
+                          self.q_standing, np.array(lower, dtype=float), np.array(upper, dtype=float), change,
+                          int(iterations), IK_DAMPING, IK_MAX_STEP, IK_POSTURE, CONTACT_GAIN)).reshape(count, self.model.nq)
 
 
 def guide_configuration(follower: FrameFollower, plan, t: float, q_guess: np.ndarray, iterations: int = IK_ITERATIONS) -> np.ndarray:
