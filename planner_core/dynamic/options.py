@@ -26,7 +26,7 @@ class DynamicWeights:
     1.44: knees, hips and the arm on the jamb), and the rollout diverged at steps 1 and 0.5. At 1e2 it is
     11-18 knots (at most 1.19), and the crossings converge in about half the iterations (G1 68 against 140,
     Valkyrie 52 against 74), every check passing; at 1e3 G1 fails the CoP, slip and clearance checks
-    (measured). ergoCub's profile sets 30: at 50-100 a toe goes 1.1-1.7 cm into the sill.
+    (measured). ergoCub's profile sets 50 (with its own 3 cm collision margin: see robots/ergocub.toml).
     Posture 10 (it was 1), for the same reason: with velocity 1e2, G1 then takes 53 iterations instead of
     68, Valkyrie 45 instead of 52, ergoCub 92 instead of 94, every check passing. At 30 G1 takes 44, but
     ergoCub's toe goes 1.2 cm into the sill; at 100 G1 takes 37 and a contact slips at 1.04 cm/s.
