@@ -4,10 +4,12 @@ whose backward pass is compiled for the building CPU (planner_core/dynamic/_ricc
 packages of Pinocchio, Crocoddyl and coal install under site-packages/cmeel.prefix (Eigen comes from
 cmeel-eigen). Everything else is declared in pyproject.toml."""
 
+import os
 import sys
 from pathlib import Path
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
 
 
 def cmeel_prefix() -> Path:
@@ -53,6 +55,21 @@ def extension(source: str, libraries: list[str], extra: list[str] = ()) -> Exten
     )
 
 
-setup(ext_modules=[extension("planner_core/_ik.cpp", ["pinocchio_default"]),
-                   extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
-                   extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags())])
+class ParallelBuildExt(build_ext):
+    """Compiles the extensions side by side, one per core (each takes about a minute: the Pinocchio
+    and Crocoddyl headers), unless -j/--parallel says otherwise."""
+
+    def finalize_options(self):
+        super().finalize_options()
+        if not self.parallel:
+            self.parallel = os.cpu_count() or 1
+
+
+setup(
+    cmdclass={"build_ext": ParallelBuildExt},
+    ext_modules=[
+        extension("planner_core/_ik.cpp", ["pinocchio_default"]),
+        extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
+        extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags()),
+    ],
+)

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner_core.dynamic import DynamicOptions, DynamicPlan, plan_dynamic
+from planner_core.dynamic import DynamicOptions, DynamicPlan, DynamicWeights, plan_dynamic
 from planner_core.dynamic.problem import build_nodes, surface_rotation
 from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
 from planner_core.errors import SpecError
@@ -401,6 +401,9 @@ def test_bad_options_name_the_field():
         DynamicOptions(knots=(10, 1))
     with pytest.raises(SpecError, match="collision_activation"):
         DynamicOptions(collision_margin=0.05, collision_activation=0.04)
+    with pytest.raises(SpecError) as error:
+        DynamicWeights(cop=-1.0)
+    assert error.value.field == "cop"
     options = DynamicOptions(knots=(5, 6), friction={"ground": 0.8})
     assert DynamicOptions.from_dict(json.loads(json.dumps(options.to_dict()))) == options
     assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction

@@ -32,6 +32,7 @@ class DynamicWeights:
     ergoCub's toe goes 1.2 cm into the sill; at 100 G1 takes 37 and a contact slips at 1.04 cm/s.
 
     Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
+    Every weight is non-negative (a negative one would reward what it is meant to penalise).
     """
 
     track_motion: float = 3e4      # frames with a target in the segment (m)
@@ -54,6 +55,12 @@ class DynamicWeights:
     terminal_track: float = 1e5    # every frame's final reference (m)
     terminal_posture: float = 1e2  # the standing pose at the end (rad)
     terminal_velocity: float = 1e3  # standing still at the end (rad/s)
+
+    def __post_init__(self):
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if not value >= 0.0:   # NaN too
+                raise SpecError("DynamicWeights", item.name, f"must be non-negative, got {value}")
 
 
 @dataclass(frozen=True)
