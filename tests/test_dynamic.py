@@ -333,8 +333,8 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     configurations = ik_configurations(builder, robot)
     dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
     xs0, us0 = ik_guess(dp, configurations)
-    final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
     first = run_warmup(dp, xs0, us0, options)        # the refinement's first solve, deterministic
+    final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
     expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
     assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0
     assert all(set(e) <= set(f) for e, f in zip(expected, final.pairs_per_node))
@@ -342,6 +342,15 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     assert outcome.iterations == len(outcome.history) > first.iterations
     assert outcome.iterations <= options.max_iterations
     assert np.all([np.all(np.isfinite(x)) for x in outcome.xs])
+    # the nodes rebuilt in place are those a whole build makes: the same cost at every node
+    fresh = builder.build(pairs_per_node=final.pairs_per_node)
+    assert final.problem is dp.problem and fresh.collision_pairs == final.collision_pairs
+    assert len(fresh.contact_costs) == len(final.contact_costs)
+    costs = []
+    for candidate in (final, fresh):
+        candidate.problem.calc(outcome.xs, outcome.us)
+        costs.append([d.cost for d in candidate.problem.runningDatas])
+    assert costs[0] == costs[1]
 
 
 def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):

@@ -44,10 +44,11 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
     warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
     guess's configurations, which can be far from where the links go: after the warm-up, and then up to
     options.collision_rounds times after a solve, if the iterate brings a pair that has no barrier
-    within collision_margin, add every pair within collision_activation of it, rebuild, and continue
+    within collision_margin, add every pair within collision_activation of it, give the nodes whose
+    pairs changed new models (ProblemBuilder.rebuild: in place, the other nodes are kept), and continue
     from the iterate, within the same iteration budget and deadline. Returns the last problem and the
-    combined outcome. The first problem comes from `start` so that nothing outside holds it: it is
-    freed before the next one is built (see plan_dynamic)."""
+    combined outcome. The problem comes from `start` so that nothing outside holds it (see
+    plan_dynamic)."""
     dp, xs0, us0 = start()
     warmup = options.warmup_scale < 1.0 and bool(dp.contact_costs)
     outcome = (run_warmup if warmup else run_solver)(dp, xs0, us0, options, progress, cancel, deadline, offset)
@@ -60,8 +61,7 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
         if merged is None and full_solves > 0:
             break
         if merged is not None:
-            dp = None   # free the solved problem before building the next one (see plan_dynamic)
-            dp = builder.build(pairs_per_node=merged)
+            dp = builder.rebuild(dp, merged)
         outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress,
                                           cancel, deadline, offset + outcome.iterations))
         full_solves += 1

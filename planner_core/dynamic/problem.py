@@ -70,7 +70,12 @@ class DynamicProblem:
     surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
     pairs_per_node: tuple = ()                       # per node, the (shape, obstacle) index pairs with a barrier
     solver: str = "boxfddp"                          # the solver the problem is built for (box or torque barrier)
-    contact_costs: tuple = ()                        # (CostModelSum, name, weight) of every contact barrier
+    contact_costs_per_node: tuple = ()               # per node, (CostModelSum, name, weight) of its contact barriers
+
+    @property
+    def contact_costs(self) -> tuple:
+        """(CostModelSum, name, weight) of every friction, CoP and contact-velocity barrier."""
+        return tuple(item for node in self.contact_costs_per_node for item in node)
 
     def scale_contact_costs(self, factor: float) -> None:
         """Set every friction, CoP and contact-velocity cost to `factor` × its built weight (the
@@ -212,7 +217,7 @@ class ProblemBuilder:
                 else crocoddyl.CostModelResidual(self.state, residual))
         costs.addCost(name, cost, weight)
         if contact:
-            self.contact_costs.append((costs, name, weight))
+            self._node_contact_costs.append((costs, name, weight))
 
     def _regularisation(self, costs, posture_weight, velocity_weight, nu=None):
         nu = self.nu if nu is None else nu
@@ -331,7 +336,6 @@ class ProblemBuilder:
         ub = np.full(len(pairs), BIG)
         self._add(costs, "collision", residual, self.w.collision,
                   crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
-        self.collision_pairs += len(pairs)
 
     # ---------------------------------------------------------------- contacts
     def _contacts(self, node: Node):
@@ -370,54 +374,74 @@ class ProblemBuilder:
         self.boxes = {f: box for f, box in boxes.items() if box is not None}
         if pairs_per_node is None:
             pairs_per_node = self.pairs_at(collision_configurations)
-        self.collision_pairs, self.contact_costs = 0, []
-        running, terminal = [], None
+        models, contact_costs = [], []
         for index, node in enumerate(nodes):
-            self._index = index
-            refs = {f: self.references[f][index] for f in FRAMES}
-            if node.kind == "impulse":
-                costs = crocoddyl.CostModelSum(self.state, 0)
-                new = set(node.contacts) - set(self.kin.planned.contacts[node.segment - 1])
-                for frame in sorted(new):   # a sole lands flat where planned; a hand at its point
-                    residual = (crocoddyl.ResidualModelFramePlacement(self.state, self.contact_ids[frame], self._sole_placement(frame), 0)
-                                if frame in FEET else
-                                crocoddyl.ResidualModelFrameTranslation(self.state, self.contact_ids[frame], refs[frame], 0))
-                    self._add(costs, f"land_{frame}", residual, self.w.impulse_track)
-                self._regularisation(costs, self.w.posture, self.w.velocity, nu=0)
-                model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), costs, 0.0, 1e-12, True)
-                running.append(model)
-                continue
-            terminal_node = node.kind == "terminal"
-            costs = crocoddyl.CostModelSum(self.state, self.nu)
-            self._tracking(costs, node, refs, terminal=terminal_node)
-            self._limits(costs)
-            self._contact_costs(costs, node, forces=not terminal_node)
-            if terminal_node:
-                self._regularisation(costs, self.w.terminal_posture, self.w.terminal_velocity)
-            else:
-                self._regularisation(costs, self.w.posture, self.w.velocity)
-                self._control(costs)
-                self._collision(costs, pairs_per_node[index])
-                self._region_barrier(costs, node, index)
-            dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-                self.state, self.actuation, self._contacts(node), costs, self.options.contact_inverse_damping, True)
-            if self.options.solver == "boxfddp":
-                dmodel.u_lb, dmodel.u_ub = -self.u_limit, self.u_limit
-            model = crocoddyl.IntegratedActionModelEuler(dmodel, node.dt)
-            if self.options.solver == "boxfddp" and not terminal_node:
-                model.u_lb, model.u_ub = -self.u_limit, self.u_limit
-            if terminal_node:
-                terminal = model
-            else:
-                running.append(model)
-        problem = crocoddyl.ShootingProblem(self.x0, running, terminal)
+            model, costs = self._node_model(index, node, pairs_per_node[index])
+            models.append(model)
+            contact_costs.append(costs)
+        problem = crocoddyl.ShootingProblem(self.x0, models[:-1], models[-1])
         problem.nthreads = int(self.options.threads)   # Crocoddyl's default is one thread per core
         surfaces = {(j, f): s for j, contacts in enumerate(self.kin.planned.contacts) for f, s in contacts.items()}
         return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
-                              planned_frame_ids=dict(self.robot.frame_ids), collision_pairs=self.collision_pairs,
-                              surfaces=surfaces, pairs_per_node=tuple(tuple(p) for p in pairs_per_node),
-                              solver=self.options.solver, contact_costs=tuple(self.contact_costs))
+                              planned_frame_ids=dict(self.robot.frame_ids), surfaces=surfaces, solver=self.options.solver,
+                              **self._pair_fields(pairs_per_node, contact_costs))
+
+    def rebuild(self, dp: DynamicProblem, pairs_per_node) -> DynamicProblem:
+        """`dp` with the collision pairs `pairs_per_node`: only the nodes whose pairs change get new
+        models (in place, in dp.problem: the same nodes as `build` would make); the rest are kept."""
+        contact_costs = list(dp.contact_costs_per_node)
+        for index, node in enumerate(self.nodes):
+            pairs = tuple(map(tuple, pairs_per_node[index]))
+            if pairs == dp.pairs_per_node[index]:
+                continue
+            model, contact_costs[index] = self._node_model(index, node, pairs)
+            dp.problem.updateModel(index, model)
+        return replace(dp, **self._pair_fields(pairs_per_node, contact_costs))
+
+    @staticmethod
+    def _pair_fields(pairs_per_node, contact_costs) -> dict:
+        pairs = tuple(tuple(map(tuple, p)) for p in pairs_per_node)
+        return dict(pairs_per_node=pairs, collision_pairs=sum(len(p) for p in pairs),
+                    contact_costs_per_node=tuple(tuple(c) for c in contact_costs))
+
+    def _node_model(self, index: int, node: Node, pairs):
+        """The action model of node `index` with barriers on the collision `pairs`, and its contact
+        barriers (CostModelSum, name, weight) for the warm-up."""
+        self._index = index
+        self._node_contact_costs = []
+        refs = {f: self.references[f][index] for f in FRAMES}
+        if node.kind == "impulse":
+            costs = crocoddyl.CostModelSum(self.state, 0)
+            new = set(node.contacts) - set(self.kin.planned.contacts[node.segment - 1])
+            for frame in sorted(new):   # a sole lands flat where planned; a hand at its point
+                residual = (crocoddyl.ResidualModelFramePlacement(self.state, self.contact_ids[frame], self._sole_placement(frame), 0)
+                            if frame in FEET else
+                            crocoddyl.ResidualModelFrameTranslation(self.state, self.contact_ids[frame], refs[frame], 0))
+                self._add(costs, f"land_{frame}", residual, self.w.impulse_track)
+            self._regularisation(costs, self.w.posture, self.w.velocity, nu=0)
+            model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), costs, 0.0, 1e-12, True)
+            return model, self._node_contact_costs
+        terminal_node = node.kind == "terminal"
+        costs = crocoddyl.CostModelSum(self.state, self.nu)
+        self._tracking(costs, node, refs, terminal=terminal_node)
+        self._limits(costs)
+        self._contact_costs(costs, node, forces=not terminal_node)
+        if terminal_node:
+            self._regularisation(costs, self.w.terminal_posture, self.w.terminal_velocity)
+        else:
+            self._regularisation(costs, self.w.posture, self.w.velocity)
+            self._control(costs)
+            self._collision(costs, pairs)
+            self._region_barrier(costs, node, index)
+        dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
+            self.state, self.actuation, self._contacts(node), costs, self.options.contact_inverse_damping, True)
+        if self.options.solver == "boxfddp":
+            dmodel.u_lb, dmodel.u_ub = -self.u_limit, self.u_limit
+        model = crocoddyl.IntegratedActionModelEuler(dmodel, node.dt)
+        if self.options.solver == "boxfddp" and not terminal_node:
+            model.u_lb, model.u_ub = -self.u_limit, self.u_limit
+        return model, self._node_contact_costs
 
     def pairs_at(self, configurations, within: float | None = None) -> list[list]:
         """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:
