@@ -11,7 +11,8 @@ friction violation <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/
 base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
 Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub). Two rows go beyond the issue's list:
 contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0.05 rad of their surface)
-and every check of verify_dynamic.
+and every check of verify_dynamic. Before each robot's solve a fixed workload is timed (machine_reference_ms):
+wall / reference compares runs made in different windows of this shared machine.
 
 Options are each robot's defaults (DynamicOptions.for_robot: the profile's [dynamic_weights]). --option
 overrides one DynamicOptions field (a JSON value: --option max_iterations=60 --option solver='"fddp"';
@@ -56,6 +57,24 @@ def kinematic_plan(name: str, robot, scene, synthetic: bool, workdir: Path):
     return plan_kinematic(scene, robot, sequence)
 
 
+def machine_reference_ms(robot, repeats: int = 5) -> float:
+    """Median time (ms) of a fixed workload like the solver's, just before a robot's run: 300 calls of
+    Pinocchio's ABA derivatives on the robot at its standing pose, one thread. The wall times of this
+    shared machine vary by 1.3-1.4x within an hour; wall / reference compares runs across windows."""
+    import numpy as np
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    q, v, tau = np.asarray(robot.q0, dtype=float), np.zeros(model.nv), np.zeros(model.nv)
+    times = []
+    for _ in range(repeats):
+        begin = time.perf_counter()
+        for _ in range(300):
+            pin.computeABADerivatives(model, data, q, v, tau)
+        times.append(time.perf_counter() - begin)
+    return 1e3 * float(np.median(times))
+
+
 def robot_options(robot, overrides: dict) -> DynamicOptions:
     """The robot's defaults (DynamicOptions.for_robot) with `overrides`; a `weights` override changes
     only the weights it names."""
@@ -70,6 +89,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
     options = robot_options(robot, overrides)
     scene = load_scene("knee_knocker")
     kin = kinematic_plan(name, robot, scene, synthetic, workdir)
+    reference = machine_reference_ms(robot)
     started = time.perf_counter()
     plan = plan_dynamic(kin, robot, scene, options)
     wall = time.perf_counter() - started
@@ -97,7 +117,8 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
          f"tilt {check('sole_tilt').value:.3f} rad"),
         ("every verify check", verification.passed,
          "all " + str(len(verification.checks)) if verification.passed else "failed: " + ", ".join(c.name for c in verification.failed)),
-        (f"wall <= {TIME_BAR[name]:.0f} s", wall <= TIME_BAR[name], f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f})"),
+        (f"wall <= {TIME_BAR[name]:.0f} s", wall <= TIME_BAR[name], f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f}; "
+                                                                   f"machine reference {reference:.1f} ms, wall / reference {1e3 * wall / reference:.0f})"),
     ]
     print(f"\n{name}  ({'synthetic step' if synthetic else 'knee-knocker'}, {r.knots} knots, "
           f"{r.collision_pairs} collision pairs, guess {r.initial_guess}; tried "
@@ -106,7 +127,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
     for label, passed, value in bars:
         print(f"  {label:24s} {'ok' if passed else 'FAIL':5s} {value}")
     print("  tracking (cm, rms/max): " + ", ".join(f"{f} {100 * t.rms:.1f}/{100 * t.max:.1f}" for f, t in r.tracking.items()))
-    return {"robot": name, "wall_s": wall, "report": r.to_json_dict(),
+    return {"robot": name, "wall_s": wall, "machine_reference_ms": reference, "report": r.to_json_dict(),
             "bars": {label: bool(passed) for label, passed, _ in bars},
             "verification": [list(row) for row in verification.rows()]}
 
