@@ -1,8 +1,10 @@
 """Builds the compiled pieces of mcplan: the inverse kinematics (planner_core/_ik.cpp), and for the
-dynamic stage the coal-distance residual (planner_core/dynamic/_distance.cpp) and the FDDP solvers
-whose backward pass is compiled for the building CPU (planner_core/dynamic/_riccati.cpp), against the headers and libraries that the pip
-packages of Pinocchio, Crocoddyl and coal install under site-packages/cmeel.prefix (Eigen comes from
-cmeel-eigen). Everything else is declared in pyproject.toml."""
+dynamic stage the coal-distance residual (planner_core/dynamic/_distance.cpp), the stacked
+frame-position residual (planner_core/dynamic/_frames.cpp) and the FDDP solvers whose backward pass
+is compiled for the building CPU (planner_core/dynamic/_riccati.cpp), against the headers and
+libraries that the pip packages of Pinocchio, Crocoddyl and coal install under
+site-packages/cmeel.prefix (Eigen comes from cmeel-eigen). Everything else is declared in
+pyproject.toml."""
 
 import os
 import sys
@@ -45,6 +47,7 @@ def extension(source: str, libraries: list[str], extra: list[str] = ()) -> Exten
     return Extension(
         source.removesuffix(".cpp").replace("/", "."),
         sources=[source],
+        depends=["planner_core/dynamic/_residual.hpp"],
         # Crocoddyl 3.2.1 includes Pinocchio headers by their pre-4.0 paths, which Pinocchio 4 keeps in deprecated/
         include_dirs=[str(include), str(include / "pinocchio" / "deprecated"), str(include / "eigen3")],
         library_dirs=[str(prefix / "lib")],
@@ -70,6 +73,7 @@ setup(
     ext_modules=[
         extension("planner_core/_ik.cpp", ["pinocchio_default"]),
         extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
+        extension("planner_core/dynamic/_frames.cpp", ["crocoddyl", "pinocchio_default"]),
         extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags()),
     ],
 )

@@ -560,6 +560,49 @@ def test_bounded_distance_residual_gives_the_exact_barrier():
     assert skipped > len(pairs)        # and most far pairs skip coal
 
 
+def test_stacked_frame_residual_matches_crocoddyl_frame_translations():
+    """FrameTranslationsResidual (_frames.cpp) against one crocoddyl.ResidualModelFrameTranslation per
+    frame, at random configurations: the same residual and Jacobian to 1e-12, computed first (so that
+    frame placements left stale by the kinematics would show)."""
+    import crocoddyl
+    import pinocchio as pin
+
+    from planner_core.dynamic._frames import FrameTranslationsResidual
+    from planner_core.sequence import FRAMES
+
+    robot = load_robot("g1")
+    model = robot.model
+    state = crocoddyl.StateMultibody(model)
+    nu = model.nv - 6
+    ids = [robot.frame_ids[f] for f in FRAMES]
+    rng = np.random.default_rng(3)
+    references = rng.normal(size=3 * len(ids))
+    ours = FrameTranslationsResidual(state, nu, ids, references)
+    assert ours.nr == 3 * len(ids)
+    costs = crocoddyl.CostModelSum(state, nu)   # its terms run in name order: "a_ours" before the rest
+    costs.addCost("a_ours", crocoddyl.CostModelResidual(state, ours), 1.0)
+    for k, i in enumerate(ids):
+        costs.addCost(f"b_{k}", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelFrameTranslation(
+            state, i, references[3 * k:3 * k + 3], nu)), 1.0)
+    for q in robot.random_configurations(5, rng):
+        data = model.createData()
+        x, u = np.concatenate([q, np.zeros(model.nv)]), np.zeros(nu)
+        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)   # what computeAllTerms leaves for the costs
+        sums = costs.createData(crocoddyl.DataCollectorMultibody(data))
+        costs.calc(sums, x, u)
+        costs.calcDiff(sums, x, u)
+        mine = sums.costs["a_ours"].residual
+        for k in range(len(ids)):
+            theirs = sums.costs[f"b_{k}"].residual
+            np.testing.assert_allclose(mine.r[3 * k:3 * k + 3], theirs.r, atol=1e-12)
+            np.testing.assert_allclose(mine.Rx[3 * k:3 * k + 3], theirs.Rx, atol=1e-12)
+    with pytest.raises(Exception, match="3 numbers per frame"):
+        FrameTranslationsResidual(state, nu, ids, references[:-1])
+    with pytest.raises(Exception, match="out of range"):
+        FrameTranslationsResidual(state, nu, [len(model.frames)], np.zeros(3))
+
+
 def test_distance_residual_rejects_bad_indices():
     import crocoddyl
 
@@ -575,7 +618,7 @@ def test_distance_residual_rejects_bad_indices():
 def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
     """On the planned G1 crossing (coarse knots) every running node bounds each frame not in
     contact by its region box, and the bounds hold the Bézier reference of that node."""
-    import crocoddyl
+    from planner_core.dynamic._frames import FrameTranslationsResidual
 
     from planner_core.dynamic.problem import build_problem
     from planner_core.dynamic.region_boxes import frame_boxes
@@ -594,16 +637,14 @@ def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
         if node.kind != "running":
             continue
         costs = model.differential.costs.costs
-        for frame in FRAMES:
-            name = f"region_{frame}"
-            assert (name in costs.todict()) == (frame not in node.contacts), (index, frame)
-            if frame in node.contacts:
-                continue
-            bounds = costs[name].cost.activation.bounds
+        free = [f for f in FRAMES if f not in node.contacts]     # one stacked barrier, 3 rows per frame
+        bounds = costs["region"].cost.activation.bounds
+        assert isinstance(costs["region"].cost.residual, FrameTranslationsResidual)
+        assert costs["region"].cost.residual.nr == 3 * len(free) == len(bounds.lb), index
+        for k, frame in enumerate(free):
             lo, hi = frame_boxes(kin, frame, times[index:index + 1])
-            assert np.allclose(bounds.lb, lo[0]) and np.allclose(bounds.ub, hi[0])
+            assert np.allclose(bounds.lb[3 * k:3 * k + 3], lo[0]) and np.allclose(bounds.ub[3 * k:3 * k + 3], hi[0])
             reference = problem.references[frame][index]
-            assert np.all(bounds.lb <= reference + 1e-9) and np.all(reference <= bounds.ub + 1e-9)
-            assert isinstance(costs[name].cost.residual, crocoddyl.ResidualModelFrameTranslation)
+            assert np.all(lo[0] <= reference + 1e-9) and np.all(reference <= hi[0] + 1e-9)
             checked += 1
     assert checked > 50

@@ -18,35 +18,21 @@
 // residuals). Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
 // the G1 knee-knocker crossing (measured), more than the rest of the solver.
 
-// Pinocchio first: its joint variant needs a larger Boost.MPL list size than Boost.Python's default.
-#include <pinocchio/container/boost-container-limits.hpp>  // (from pinocchio/deprecated)
-#include <pinocchio/fwd.hpp>
-#include <pinocchio/algorithm/jacobian.hpp>
-#include <pinocchio/multibody.hpp>
+#include "_residual.hpp"
 
-#include <boost/python.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
 
 #include <coal/collision_data.h>
 #include <coal/distance.h>
 
-#include <crocoddyl/core/residual-base.hpp>
-#include <crocoddyl/multibody/data/multibody.hpp>
-#include <crocoddyl/multibody/states/multibody.hpp>
-
 #include <limits>
 #include <memory>
-#include <stdexcept>
 #include <vector>
 
 namespace bp = boost::python;
 
 namespace mcplan {
 
-typedef crocoddyl::ResidualModelAbstractTpl<double> ResidualModelAbstract;
-typedef crocoddyl::ResidualDataAbstractTpl<double> ResidualDataAbstract;
-typedef crocoddyl::DataCollectorAbstractTpl<double> DataCollectorAbstract;
-typedef crocoddyl::StateMultibodyTpl<double> StateMultibody;
-typedef Eigen::Matrix<double, 6, Eigen::Dynamic> Matrix6x;
 
 struct RobotShape {
   pinocchio::JointIndex joint;
@@ -225,11 +211,7 @@ ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance*
       points(model->get_nr(), 3),
       normals(model->get_nr(), 3),
       jacobian(6, model->get_state()->get_nv()) {
-  auto* multibody = dynamic_cast<crocoddyl::DataCollectorMultibodyTpl<double>*>(shared);
-  if (multibody == nullptr) {
-    throw std::invalid_argument("ResidualModelShapeDistance: the shared data must be a DataCollectorMultibody");
-  }
-  pinocchio = multibody->pinocchio;
+  pinocchio = multibody_data(shared, "ResidualModelShapeDistance");
   points.setZero();
   normals.setZero();
   jacobian.setZero();

@@ -17,7 +17,9 @@ orientation of swing feet, torso orientation, posture and velocity regularisatio
 by their limits; quadratic barriers on the friction cone (μ per surface, cone axis = the surface
 normal, so a hand on a jamb has a horizontal cone), on the centre-of-pressure box of every foot, on
 joint position and velocity limits, on every frame not in contact staying in a box inside its IRIS
-region (region_boxes), and optionally on coal distances to the obstacles. Torque limits are a
+region (region_boxes), and optionally on coal distances to the obstacles. The frames' tracking and
+their region boxes are one stacked residual each (_frames.cpp), the per-frame weights and bounds in
+the activation. Torque limits are a
 control box (SolverBoxFDDP). The terminal node asks for the final references, standing posture and
 zero velocity.
 """
@@ -33,6 +35,7 @@ import pinocchio as pin
 
 from ..errors import SpecError
 from ..sequence import FEET, FRAMES, HANDS
+from . import _frames   # the stacked frame-position residual (compiled)
 from .collision import distance_residual, obstacle_shapes, robot_shapes
 from .options import DynamicOptions
 from .region_boxes import frame_boxes
@@ -286,6 +289,7 @@ class ProblemBuilder:
 
     def _tracking(self, costs, node: Node, refs: dict, scale: float = 1.0, terminal: bool = False):
         segment = self.kin.sequence.segments[node.segment]
+        tracked = []   # (frame, weight) of every frame not in contact
         for frame in FRAMES:
             if frame in node.contacts:
                 continue
@@ -300,8 +304,11 @@ class ProblemBuilder:
                 weight = self.w.track_motion
             else:
                 weight = self.w.track_fixed
-            residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.robot.frame_ids[frame], refs[frame], self.nu)
-            self._add(costs, f"track_{frame}", residual, scale * weight)
+            tracked.append((frame, scale * weight))
+        if tracked:   # one stacked residual, the frames' weights in its activation (see _frames.cpp)
+            residual = _frames.FrameTranslationsResidual(self.state, self.nu, [self.robot.frame_ids[f] for f, _ in tracked],
+                                                          np.concatenate([refs[f] for f, _ in tracked]))
+            self._add(costs, "track", residual, 1.0, crocoddyl.ActivationModelWeightedQuad(np.repeat([w for _, w in tracked], 3)))
         for foot in FEET:
             if foot not in node.contacts:
                 residual = crocoddyl.ResidualModelFrameRotation(self.state, self.robot.frame_ids[foot], self.rotation0[foot], self.nu)
@@ -319,13 +326,13 @@ class ProblemBuilder:
 
     def _region_barrier(self, costs, node: Node, index: int):
         """Frames not in contact stay in a box inside their region (see region_boxes)."""
-        for frame in FRAMES:
-            if frame in node.contacts or frame not in self.boxes:   # synthetic plans have no regions
-                continue
-            lo, hi = self.boxes[frame]
-            residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.robot.frame_ids[frame], np.zeros(3), self.nu)
-            self._add(costs, f"region_{frame}", residual, self.w.region,
-                      crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lo[index], hi[index])))
+        frames = [f for f in FRAMES if f not in node.contacts and f in self.boxes]   # synthetic plans have no regions
+        if not frames:
+            return
+        residual = _frames.FrameTranslationsResidual(self.state, self.nu, [self.robot.frame_ids[f] for f in frames], np.zeros(3 * len(frames)))
+        bounds = crocoddyl.ActivationBounds(np.concatenate([self.boxes[f][0][index] for f in frames]),
+                                            np.concatenate([self.boxes[f][1][index] for f in frames]))
+        self._add(costs, "region", residual, self.w.region, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
     def _collision(self, costs, pairs):
         if not pairs:
