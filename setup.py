@@ -39,7 +39,13 @@ def host_vector_flags() -> list[str]:
         flags = set()
     if not {"avx2", "fma"} <= flags:
         return []
-    return ["-mavx2", "-mfma", "-DEIGEN_MAX_ALIGN_BYTES=16", "-fvisibility=hidden", "-fvisibility-inlines-hidden"]
+    # Eigen's heap blocks are plain malloc's, as in those libraries (its default with AVX is its own
+    # 32-byte aligned blocks, which free() elsewhere cannot release). Its products' packing buffers,
+    # read with aligned AVX loads, must then stay on the stack (32-byte aligned by Eigen): up to 1 MiB
+    # (ndx up to ~360), and never Eigen's multi-threaded products (their buffers are on the heap).
+    return ["-mavx2", "-mfma", "-DEIGEN_MAX_ALIGN_BYTES=16", "-DEIGEN_MALLOC_ALREADY_ALIGNED=1",
+            "-DEIGEN_STACK_ALLOCATION_LIMIT=1048576", "-DEIGEN_DONT_PARALLELIZE", "-fvisibility=hidden",
+            "-fvisibility-inlines-hidden"]
 
 
 def extension(source: str, libraries: list[str], extra: list[str] = ()) -> Extension:
@@ -74,6 +80,8 @@ setup(
         extension("planner_core/_ik.cpp", ["pinocchio_default"]),
         extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
         extension("planner_core/dynamic/_frames.cpp", ["crocoddyl", "pinocchio_default"]),
-        extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags()),
+        # OpenMP (GCC's libgomp, as Crocoddyl's) for the line search's two rollouts side by side
+        extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default", "gomp"],
+                  ["-fopenmp", *host_vector_flags()]),
     ],
 )

@@ -1,9 +1,11 @@
 """The compiled backward pass (planner_core/dynamic/_riccati.cpp) against Crocoddyl's own, on the
 contact problem of a short G1 step: the same gains and value functions up to rounding, infeasible
-(with gaps) and feasible (BoxFDDP's box QP), for BoxFDDP and FDDP; and the solve uses it."""
+(with gaps) and feasible (BoxFDDP's box QP), for BoxFDDP and FDDP; its line search in pairs against
+Crocoddyl's one step at a time; and the solve uses it."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import crocoddyl
@@ -23,11 +25,11 @@ from planner_core.scene import load_scene
 RTOL = 1e-7
 
 
-@pytest.fixture(scope="module")
-def problem(tmp_path_factory):
+def build_step(folder):
+    """The builder, problem and IK guess (controls inside the torque box) of a short G1 step."""
     robot = load_robot("g1")
     scene = load_scene("knee_knocker")
-    path = tmp_path_factory.mktemp("riccati") / "step.seq.toml"
+    path = folder / "step.seq.toml"
     path.write_text(step_sequence_toml(robot, scene, step=-0.10, durations=(0.3, 0.4, 0.3, 0.4, 0.3)))
     kin = synthetic_plan(path, scene, robot)
     planning = robot.with_locked_joints(robot.dynamic_locked_joints)
@@ -37,7 +39,12 @@ def problem(tmp_path_factory):
     dp = builder.build(collision_configurations=configurations)
     xs, us = ik_guess(dp, configurations)
     us = [np.clip(u, m.u_lb, m.u_ub) for u, m in zip(us, dp.problem.runningModels)]
-    return dp, xs, us
+    return builder, dp, xs, us
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory):
+    return build_step(tmp_path_factory.mktemp("riccati"))[1:]
 
 
 def relative_difference(ours, theirs) -> float:
@@ -81,6 +88,85 @@ def test_a_few_iterations_follow_crocoddyl(problem):
     assert len(cost_ours) == len(cost_theirs) >= 3
     np.testing.assert_array_equal(steps_ours, steps_theirs)
     np.testing.assert_allclose(cost_ours, cost_theirs, rtol=1e-8)
+
+
+#: Step lengths that are the second of a pair (1/2, 1/8, ...): taken from the twin datas
+SECOND_OF_A_PAIR = {0.5 ** k for k in range(1, 10, 2)}
+
+
+def with_its_twin(solver, xs, us):
+    """`solver` once its twin datas are made for the problem's models (a background thread makes them
+    during solves: one-iteration solves until then)."""
+    started = time.perf_counter()
+    solver.solve(xs, us, 1, False, 1e-9)
+    while not solver.twin_ready:
+        assert time.perf_counter() - started < 60, "the twin datas were not made within 60 s"
+        solver.solve(xs, us, 1, False, 1e-9)
+    return solver
+
+
+@pytest.mark.parametrize("kind", ["SolverBoxFDDP", "SolverFDDP"])
+def test_the_line_search_in_pairs_takes_the_steps_of_crocoddyls(problem, kind):
+    """With 2 threads the step lengths are tried two at a time; with 1, in turn, by Crocoddyl's own loop.
+    Over iterations that take steps from both halves of a pair (a step from the second half leaves its
+    datas in the problem, and the next iteration's derivatives are computed from them), the steps must
+    be the same and the costs, gaps and states agree up to rounding (the paired rollouts are compiled
+    with FMA). At the end, the problem's datas are its own again, computed at the solution."""
+    dp, xs, us = problem
+    threads = dp.problem.nthreads
+    runs, paired = [], []
+    try:
+        for count in (1, 2):
+            dp.problem.nthreads = count
+            solver = getattr(_riccati, kind)(dp.problem)
+            if count == 2:
+                with_its_twin(solver, xs, us)
+            datas = [id(d) for d in dp.problem.runningDatas]
+            log = crocoddyl.CallbackLogger()
+            solver.setCallbacks([log])
+            solver.solve(xs, us, 12, False, 1e-9)
+            runs.append((np.array(log.costs), np.array(log.ffeass), np.array(log.steps), np.array(solver.xs)))
+            paired.append(solver.paired_line_searches)
+            assert [id(d) for d in dp.problem.runningDatas] == datas
+            costs = [d.cost for d in dp.problem.runningDatas]
+            dp.problem.calc(solver.xs, solver.us)
+            np.testing.assert_allclose(costs, [d.cost for d in dp.problem.runningDatas], rtol=1e-12)
+    finally:
+        dp.problem.nthreads = threads
+    (costs_one, gaps_one, steps_one, xs_one), (costs_two, gaps_two, steps_two, xs_two) = runs
+    assert len(steps_one) == 12
+    assert paired == [0, 12]
+    assert SECOND_OF_A_PAIR & set(steps_two) and set(steps_two) - SECOND_OF_A_PAIR
+    np.testing.assert_array_equal(steps_two, steps_one)
+    np.testing.assert_allclose(costs_two, costs_one, rtol=1e-7)
+    np.testing.assert_allclose(gaps_two, gaps_one, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(xs_two, xs_one, rtol=0, atol=1e-6)
+
+
+def test_a_kept_solver_remakes_its_twin_datas_for_rebuilt_nodes(tmp_path):
+    """The solver is kept through the collision rounds (solve.solver_of). After a rebuild gives nodes
+    other models (here without their collision pairs: residuals of another size), its twin datas for
+    them must be remade: it then takes the steps of a new solver that tries them in turn."""
+    from planner_core.dynamic import solve
+
+    builder, dp, xs, us = build_step(tmp_path)
+    solver = with_its_twin(solve.solver_of(dp), xs, us)
+    rebuilt = [i for i, pairs in enumerate(dp.pairs_per_node) if pairs]
+    assert len(rebuilt) >= 5
+    dp = builder.rebuild(dp, [[] for _ in dp.pairs_per_node])
+    assert solve.solver_of(dp) is solver
+    with_its_twin(solver, xs, us)
+    runs = []
+    for kept in (True, False):
+        dp.problem.nthreads = 2 if kept else 1
+        current = solver if kept else _riccati.SolverBoxFDDP(dp.problem)
+        log = crocoddyl.CallbackLogger()
+        current.setCallbacks([log])
+        current.solve(xs, us, 8, False, 1e-9)
+        runs.append((np.array(log.steps), np.array(log.costs)))
+    assert solver.paired_line_searches == 8
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_allclose(runs[0][1], runs[1][1], rtol=1e-7)
 
 
 def test_the_dynamic_stage_solves_with_it(monkeypatch, problem):

@@ -145,7 +145,8 @@ class DynamicOptions:
     threads: Crocoddyl's OpenMP threads for its loops over the nodes (calc, calcDiff); 2, the cores of
             this machine, by default. Each node is computed alike, so the iterates do not depend on it.
             Measured on the G1 crossing: 8.7 s against 11.4 s with 1 thread (calcDiff 113 ms against
-            205 ms). Eigen's own products stay on one thread (solve.set_openmp_threads: DESIGN.md's
+            205 ms). With 2 or more, the line search also tries two step lengths at a time
+            (_riccati.cpp: the same steps, up to rounding; ergoCub's solve 0.76x). Eigen's own products stay on one thread (solve.set_openmp_threads: DESIGN.md's
             2-core pitfall); the workbench's background job uses 1, since the GUI and its kinematic
             replans share the machine.
     stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).

@@ -74,6 +74,7 @@ class DynamicProblem:
     pairs_per_node: tuple = ()                       # per node, the (shape, obstacle) index pairs with a barrier
     solver: str = "boxfddp"                          # the solver the problem is built for (box or torque barrier)
     contact_costs_per_node: tuple = ()               # per node, (CostModelSum, name, weight) of its contact barriers
+    fddp: object = field(default=None, repr=False)   # the solver object, made once (solve.solver_of)
 
     @property
     def contact_costs(self) -> tuple:

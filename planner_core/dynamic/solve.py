@@ -1,6 +1,7 @@
 """Running the solver: progress per iteration, cooperative cancellation, a time limit, a relative
 stopping test. The solvers are Crocoddyl's SolverBoxFDDP and SolverFDDP with their backward pass
-compiled for this CPU (_riccati.cpp; the same iterates up to rounding, the backward pass ~2x faster).
+compiled for this CPU and their line search trying two step lengths at a time on two threads
+(_riccati.cpp; the same iterates up to rounding).
 
 Crocoddyl calls `_Monitor` (a CallbackAbstract) once per iteration. It reports (iteration, cost,
 feasibility gap) to `progress`, and when `cancel()` (or `cancel.is_set()`) turns true, the time limit
@@ -117,13 +118,22 @@ class SolveOutcome:
                             self.history + more.history, self.seconds + more.seconds, self.warmup + more.warmup)
 
 
+def solver_of(dp):
+    """The solver of `dp.problem`, made on first use and kept with it: its line search's second set of
+    action datas (_riccati.cpp) then lasts from the warm-up through the collision rounds, and is remade
+    only for the nodes that a round rebuilds."""
+    if dp.fddp is None:
+        dp.fddp = _riccati.SolverBoxFDDP(dp.problem) if dp.solver == "boxfddp" else _riccati.SolverFDDP(dp.problem)
+    return dp.fddp
+
+
 def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
                deadline: float | None = None, offset: int = 0) -> SolveOutcome:
     """Solve `dp.problem` with the solver it was built for, from (xs0, us0), within
     options.max_iterations and the deadline."""
     start = time.perf_counter()
     deadline = start + options.time_limit_s if deadline is None else deadline
-    solver = _riccati.SolverBoxFDDP(dp.problem) if dp.solver == "boxfddp" else _riccati.SolverFDDP(dp.problem)
+    solver = solver_of(dp)
     if dp.solver == "boxfddp":
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
