@@ -1,7 +1,8 @@
 """Builds the compiled pieces of mcplan: the inverse kinematics (planner_core/_ik.cpp), and for the
 dynamic stage the coal-distance residual (planner_core/dynamic/_distance.cpp), the stacked
-frame-position residual (planner_core/dynamic/_frames.cpp) and the FDDP solvers whose backward pass
-is compiled for the building CPU (planner_core/dynamic/_riccati.cpp), against the headers and
+frame-position residual (planner_core/dynamic/_frames.cpp), the stacked residual costs
+(planner_core/dynamic/_stack.cpp, compiled for the building CPU) and the FDDP solvers whose backward
+pass and line search are compiled for it (planner_core/dynamic/_riccati.cpp), against the headers and
 libraries that the pip packages of Pinocchio, Crocoddyl and coal install under
 site-packages/cmeel.prefix (Eigen comes from cmeel-eigen). Everything else is declared in
 pyproject.toml."""
@@ -80,6 +81,7 @@ setup(
         extension("planner_core/_ik.cpp", ["pinocchio_default"]),
         extension("planner_core/dynamic/_distance.cpp", ["crocoddyl", "pinocchio_default", "coal"]),
         extension("planner_core/dynamic/_frames.cpp", ["crocoddyl", "pinocchio_default"]),
+        extension("planner_core/dynamic/_stack.cpp", ["crocoddyl", "pinocchio_default"], host_vector_flags()),
         # OpenMP (GCC's libgomp, as Crocoddyl's) for the line search's two rollouts side by side
         extension("planner_core/dynamic/_riccati.cpp", ["crocoddyl", "pinocchio_default", "gomp"],
                   ["-fopenmp", *host_vector_flags()]),

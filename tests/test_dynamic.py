@@ -65,7 +65,7 @@ def test_terminal_node_has_no_force_barriers(setup):
     robot, scene, kin = setup
     dp = build_problem(kin, robot, scene, OPTIONS)
     terminal, data = dp.problem.terminalModel, dp.problem.terminalData
-    names = {item.key() for item in terminal.differential.costs.costs}
+    names = set(terminal.differential.costs.costs["stack"].cost.names)
     assert {"contact_velocity_LF", "contact_velocity_RF"} <= names
     assert not {n for n in names if n.startswith(("friction", "cop"))}
     x = dp.x0.copy()
@@ -271,7 +271,7 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     and the cost reported is the full problem's, also when the budget ends inside the warm-up."""
     from planner_core.dynamic import solve_with_pair_refinement
     from planner_core.dynamic.initial import ik_configurations, ik_guess
-    from planner_core.dynamic.problem import ProblemBuilder
+    from planner_core.dynamic.problem import ProblemBuilder, cost_weight
 
     robot, scene, kin = setup
     options = replace(OPTIONS, collision_rounds=0)
@@ -280,14 +280,14 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     xs0, us0 = ik_guess(dp, ik_configurations(builder, robot))
     names = {name.rsplit("_", 1)[0] for _, name, _ in dp.contact_costs}
     assert names == {"friction", "cop", "contact_velocity"}
-    built = [costs.costs[name].weight for costs, name, _ in dp.contact_costs]
+    built = [cost_weight(owner, name) for owner, name, _ in dp.contact_costs]
 
     def solve(**changes):
         return solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), replace(options, **changes), None, None,
                                           float("inf"), 0)[1]
 
     outcome = solve()
-    assert [costs.costs[name].weight for costs, name, _ in dp.contact_costs] == built
+    assert [cost_weight(owner, name) for owner, name, _ in dp.contact_costs] == built
     assert outcome.status == "converged" and outcome.iterations == len(outcome.history)
     assert 0 < outcome.warmup < outcome.iterations
     assert outcome.cost == pytest.approx(dp.problem.calc(outcome.xs, outcome.us), rel=1e-9)
@@ -636,11 +636,11 @@ def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
     for index, (node, model) in enumerate(zip(problem.nodes, problem.problem.runningModels)):
         if node.kind != "running":
             continue
-        costs = model.differential.costs.costs
+        region = model.differential.costs.costs["stack"].cost.cost("region")
         free = [f for f in FRAMES if f not in node.contacts]     # one stacked barrier, 3 rows per frame
-        bounds = costs["region"].cost.activation.bounds
-        assert isinstance(costs["region"].cost.residual, FrameTranslationsResidual)
-        assert costs["region"].cost.residual.nr == 3 * len(free) == len(bounds.lb), index
+        bounds = region.activation.bounds
+        assert isinstance(region.residual, FrameTranslationsResidual)
+        assert region.residual.nr == 3 * len(free) == len(bounds.lb), index
         for k, frame in enumerate(free):
             lo, hi = frame_boxes(kin, frame, times[index:index + 1])
             assert np.allclose(bounds.lb[3 * k:3 * k + 3], lo[0]) and np.allclose(bounds.ub[3 * k:3 * k + 3], hi[0])

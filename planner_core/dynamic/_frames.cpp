@@ -5,7 +5,8 @@
 // crocoddyl.ResidualModelFrameTranslation, but one cost instead of k: Crocoddyl's CostModelSum zeroes,
 // fills and adds dense nx x nx Hessians per cost and knot, which was about half of calcDiff on the
 // knee-knocker crossings (measured). The tracking and the region-box barrier of the dynamic stage each
-// use one per knot, the per-frame weights and bounds going into the activation.
+// use one per knot, the per-frame weights and bounds going into the activation (both are now terms of
+// the knot's CostStack, _stack.cpp, which sums all its residual costs as one).
 //
 // The action models that own it run computeAllTerms before the costs, so the joint placements and
 // data.J are current; calc updates the frames' own placements (as Crocoddyl's frame residuals do), and

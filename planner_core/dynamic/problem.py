@@ -19,7 +19,9 @@ normal, so a hand on a jamb has a horizontal cone), on the centre-of-pressure bo
 joint position and velocity limits, on every frame not in contact staying in a box inside its IRIS
 region (region_boxes), and optionally on coal distances to the obstacles. The frames' tracking and
 their region boxes are one stacked residual each (_frames.cpp), the per-frame weights and bounds in
-the activation. Torque limits are a
+the activation. Every cost but the state and control regularisation (posture, limits, control) is a
+term of one CostStack per node (_stack.cpp: the same cost and derivatives as a CostModelSum of them, in
+a fraction of the time). Torque limits are a
 control box (SolverBoxFDDP). The terminal node asks for the final references, standing posture and
 zero velocity.
 """
@@ -36,6 +38,7 @@ import pinocchio as pin
 from ..errors import SpecError
 from ..sequence import FEET, FRAMES, HANDS
 from . import _frames   # the stacked frame-position residual (compiled)
+from . import _stack    # residual costs summed as one, their Gauss-Newton Hessian one product (compiled)
 from .collision import distance_residual, obstacle_shapes, robot_shapes
 from .options import DynamicOptions
 from .region_boxes import frame_boxes
@@ -73,19 +76,67 @@ class DynamicProblem:
     surfaces: dict = field(default_factory=dict)   # (segment, frame) -> Surface
     pairs_per_node: tuple = ()                       # per node, the (shape, obstacle) index pairs with a barrier
     solver: str = "boxfddp"                          # the solver the problem is built for (box or torque barrier)
-    contact_costs_per_node: tuple = ()               # per node, (CostModelSum, name, weight) of its contact barriers
+    contact_costs_per_node: tuple = ()               # per node, (owner, name, weight) of its contact barriers
     fddp: object = field(default=None, repr=False)   # the solver object, made once (solve.solver_of)
 
     @property
     def contact_costs(self) -> tuple:
-        """(CostModelSum, name, weight) of every friction, CoP and contact-velocity barrier."""
+        """(owner, name, weight) of every friction, CoP and contact-velocity barrier; the owner is the
+        node's CostStack or CostModelSum (cost_weight, set_cost_weight)."""
         return tuple(item for node in self.contact_costs_per_node for item in node)
 
     def scale_contact_costs(self, factor: float) -> None:
         """Set every friction, CoP and contact-velocity cost to `factor` × its built weight (the
         warm-up: see DynamicOptions.warmup_scale)."""
-        for costs, name, weight in self.contact_costs:
-            costs.costs[name].weight = factor * weight
+        for owner, name, weight in self.contact_costs:
+            set_cost_weight(owner, name, factor * weight)
+
+
+#: Costs that stay Crocoddyl's own terms of a node's CostModelSum: their residuals (state, control)
+#: compute the Gauss-Newton Hessian from their Jacobians' structure, cheaper than any product
+REGULARISATION = ("posture", "limits", "control", "torque_limits")
+
+
+class NodeCosts:
+    """The costs of one node while it is built: the REGULARISATION terms go to its CostModelSum, every
+    other one into its CostStack (added to the sum as "stack", weight 1, by `built`)."""
+
+    def __init__(self, state, nu: int):
+        self.state, self.nu = state, nu
+        self.total = crocoddyl.CostModelSum(state, nu)
+        self.terms: list = []            # (name, CostModelResidual, weight) for the stack
+        self.contact: list[str] = []     # names of the contact barriers (the warm-up scales them)
+
+    def add(self, name: str, cost, weight: float, contact: bool = False) -> None:
+        if name in REGULARISATION:
+            self.total.addCost(name, cost, weight)
+        else:
+            self.terms.append((name, cost, weight))
+        if contact:
+            self.contact.append(name)
+
+    def built(self):
+        """(the CostModelSum, [(owner, name, weight) of every contact barrier])."""
+        owners = {}
+        if self.terms:
+            stack = _stack.CostStack(self.state, self.nu, self.terms)
+            self.total.addCost("stack", stack, 1.0)
+            owners = {name: stack for name, _, _ in self.terms}
+        contact = [(owners.get(name, self.total), name, cost_weight(owners.get(name, self.total), name))
+                   for name in self.contact]
+        return self.total, contact
+
+
+def cost_weight(owner, name: str) -> float:
+    """The weight of cost `name` in `owner` (a CostModelSum or a CostStack)."""
+    return owner.weight(name) if isinstance(owner, _stack.CostStack) else owner.costs[name].weight
+
+
+def set_cost_weight(owner, name: str, weight: float) -> None:
+    if isinstance(owner, _stack.CostStack):
+        owner.set_weight(name, weight)
+    else:
+        owner.costs[name].weight = weight
 
 
 def knots_per_segment(kin_plan, options: DynamicOptions) -> tuple[int, ...]:
@@ -215,13 +266,11 @@ class ProblemBuilder:
         self.references = {f: kin_plan.trajectories[f].position(times) for f in FRAMES}
 
     # ---------------------------------------------------------------- costs
-    def _add(self, costs, name, residual, weight, activation=None, contact=False):
+    def _add(self, costs: "NodeCosts", name, residual, weight, activation=None, contact=False):
         """Add a cost; `contact` marks the contact barriers that the warm-up scales (ContactCosts)."""
         cost = (crocoddyl.CostModelResidual(self.state, activation, residual) if activation is not None
                 else crocoddyl.CostModelResidual(self.state, residual))
-        costs.addCost(name, cost, weight)
-        if contact:
-            self._node_contact_costs.append((costs, name, weight))
+        costs.add(name, cost, weight, contact)
 
     def _regularisation(self, costs, posture_weight, velocity_weight, nu=None):
         nu = self.nu if nu is None else nu
@@ -417,10 +466,9 @@ class ProblemBuilder:
         """The action model of node `index` with barriers on the collision `pairs`, and its contact
         barriers (CostModelSum, name, weight) for the warm-up."""
         self._index = index
-        self._node_contact_costs = []
         refs = {f: self.references[f][index] for f in FRAMES}
         if node.kind == "impulse":
-            costs = crocoddyl.CostModelSum(self.state, 0)
+            costs = NodeCosts(self.state, 0)
             new = set(node.contacts) - set(self.kin.planned.contacts[node.segment - 1])
             for frame in sorted(new):   # a sole lands flat where planned; a hand at its point
                 residual = (crocoddyl.ResidualModelFramePlacement(self.state, self.contact_ids[frame], self._sole_placement(frame), 0)
@@ -428,10 +476,11 @@ class ProblemBuilder:
                             crocoddyl.ResidualModelFrameTranslation(self.state, self.contact_ids[frame], refs[frame], 0))
                 self._add(costs, f"land_{frame}", residual, self.w.impulse_track)
             self._regularisation(costs, self.w.posture, self.w.velocity, nu=0)
-            model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), costs, 0.0, 1e-12, True)
-            return model, self._node_contact_costs
+            total, contact_costs = costs.built()
+            model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, self._impulses(node), total, 0.0, 1e-12, True)
+            return model, contact_costs
         terminal_node = node.kind == "terminal"
-        costs = crocoddyl.CostModelSum(self.state, self.nu)
+        costs = NodeCosts(self.state, self.nu)
         self._tracking(costs, node, refs, terminal=terminal_node)
         self._limits(costs)
         self._contact_costs(costs, node, forces=not terminal_node)
@@ -442,14 +491,15 @@ class ProblemBuilder:
             self._control(costs)
             self._collision(costs, pairs)
             self._region_barrier(costs, node, index)
+        total, contact_costs = costs.built()
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(node), costs, self.options.contact_inverse_damping, True)
+            self.state, self.actuation, self._contacts(node), total, self.options.contact_inverse_damping, True)
         if self.options.solver == "boxfddp":
             dmodel.u_lb, dmodel.u_ub = -self.u_limit, self.u_limit
         model = crocoddyl.IntegratedActionModelEuler(dmodel, node.dt)
         if self.options.solver == "boxfddp" and not terminal_node:
             model.u_lb, model.u_ub = -self.u_limit, self.u_limit
-        return model, self._node_contact_costs
+        return model, contact_costs
 
     def pairs_at(self, configurations, within: float | None = None) -> list[list]:
         """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:

@@ -1,0 +1,108 @@
+"""The stacked residual costs (planner_core/dynamic/_stack.cpp) against Crocoddyl's CostModelSum of the
+same terms, at the shared data of real nodes of the G1 knee-knocker crossing: running nodes in contact
+(friction cones, centres of pressure, contact velocities) and in swing (tracking, rotations, region
+boxes, collision pairs), impulse nodes and the terminal node. Same cost, gradient and Gauss-Newton
+Hessian, to rounding."""
+
+from __future__ import annotations
+
+import crocoddyl
+import numpy as np
+import pytest
+
+from planner_core.dynamic import DynamicOptions
+from planner_core.dynamic._stack import CostStack
+from planner_core.dynamic.initial import ik_configurations
+from planner_core.dynamic.problem import ProblemBuilder, cost_weight
+from planner_core.kinematic import plan_kinematic
+from planner_core.robot import load_robot
+from planner_core.scene import load_scene
+from planner_core.sequence import load_sequence
+
+from test_kinematic import SEQUENCES
+
+#: Relative agreement (to the largest entry): the stack sums its terms' products in another order
+RTOL = 1e-10
+
+
+@pytest.fixture(scope="module")
+def crossing():
+    robot, scene = load_robot("g1"), load_scene("knee_knocker")
+    kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
+    coarse = DynamicOptions(knots=(4, 4, 4, 4, 4), contact_damping=1.0, contact_stiffness=1.0)   # (gains stable at 0.75 s)
+    builder = ProblemBuilder(kin, robot, scene, coarse)
+    dp = builder.build(collision_configurations=ik_configurations(builder, robot))   # pairs near the sill
+    rng = np.random.default_rng(3)
+    nq, nv = dp.model.nq, dp.model.nv
+    joints = lambda: np.concatenate([np.zeros(7), 0.05 * rng.standard_normal(nq - 7)])
+    xs = [np.concatenate([dp.x0[:nq] + joints(), 0.3 * rng.standard_normal(nv)]) for _ in dp.nodes]
+    us = [0.2 * rng.standard_normal(m.nu) for m in dp.problem.runningModels]
+    dp.problem.calc(xs, us)
+    dp.problem.calcDiff(xs, us)
+    return dp, xs, us
+
+
+def close(mine, theirs):
+    mine, theirs = np.asarray(mine), np.asarray(theirs)
+    if theirs.size:
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=RTOL * max(1.0, float(np.abs(theirs).max())))
+
+
+def node_costs(dp, index):
+    """(costs model, costs data, shared data, has controls) of node `index` (the last: terminal)."""
+    problem = dp.problem
+    model, data = ((problem.terminalModel, problem.terminalData) if index == len(dp.nodes) - 1
+                   else (problem.runningModels[index], problem.runningDatas[index]))
+    if hasattr(model, "differential"):
+        return model.differential.costs, data.differential.costs, data.differential.multibody, index < len(dp.nodes) - 1
+    return model.costs, data.costs, data.multibody, False   # an impulse node
+
+
+def test_the_stack_computes_what_a_cost_sum_of_its_terms_computes(crossing):
+    dp, xs, us = crossing
+    seen = set()
+    for index, node in enumerate(dp.nodes):
+        costs, datas, shared, controls = node_costs(dp, index)
+        stack, stack_data = costs.costs["stack"].cost, datas.costs["stack"]
+        assert isinstance(stack, CostStack)
+        reference = crocoddyl.CostModelSum(costs.state, costs.nu)
+        for name in stack.names:
+            reference.addCost(name, stack.cost(name), stack.weight(name))
+            seen.add(name.split("_")[0])
+        reference_data = reference.createData(shared)
+        x = xs[index]
+        if controls:
+            reference.calc(reference_data, x, us[index])
+            reference.calcDiff(reference_data, x, us[index])
+        else:
+            reference.calc(reference_data, x)
+            reference.calcDiff(reference_data, x)
+        assert stack_data.cost == pytest.approx(reference_data.cost, rel=1e-12), index
+        assert reference_data.cost > 0.0
+        for name in ("Lx", "Lxx") + (("Lu", "Lxu", "Luu") if controls else ()):
+            close(getattr(stack_data, name), getattr(reference_data, name))
+    # every kind of term was compared, the contact barriers included
+    assert {"track", "rotation", "region", "collision", "friction", "cop", "contact", "land"} <= seen
+
+
+def test_the_stack_holds_every_cost_but_the_regularisation(crossing):
+    dp, _, _ = crossing
+    for index, node in enumerate(dp.nodes):
+        costs = node_costs(dp, index)[0]
+        names = {item.key() for item in costs.costs}
+        assert "stack" in names and names - {"stack"} <= {"posture", "limits", "control"}, index
+
+
+def test_term_weights_are_read_and_set_by_name(crossing):
+    dp, _, _ = crossing
+    owner, name, weight = dp.contact_costs[0]
+    assert isinstance(owner, CostStack) and cost_weight(owner, name) == weight
+    owner.set_weight(name, 2.0 * weight)
+    try:
+        assert owner.weight(name) == 2.0 * weight
+    finally:
+        owner.set_weight(name, weight)
+    with pytest.raises(Exception, match="no term named 'nothing'"):
+        owner.weight("nothing")
+    with pytest.raises(Exception, match="must be >= 0"):
+        owner.set_weight(name, -1.0)
