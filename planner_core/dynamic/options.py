@@ -146,9 +146,10 @@ class DynamicOptions:
             this machine, by default. Each node is computed alike, so the iterates do not depend on it.
             Measured on the G1 crossing: 8.7 s against 11.4 s with 1 thread (calcDiff 113 ms against
             205 ms). With 2 or more, the line search also tries two step lengths at a time
-            (_riccati.cpp: the same steps, up to rounding; ergoCub's solve 0.76x). Eigen's own products stay on one thread (solve.set_openmp_threads: DESIGN.md's
-            2-core pitfall); the workbench's background job uses 1, since the GUI and its kinematic
-            replans share the machine.
+            (_riccati.cpp: the same steps, up to rounding; ergoCub's solve took 28.6 and 25.3 s
+            against 30.4 and 33.3 s, run alternately). Eigen's own products stay on one thread
+            (solve.set_openmp_threads: DESIGN.md's 2-core pitfall); the workbench's background job
+            uses 1, since the GUI and its kinematic replans share the machine.
     stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
     relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
             expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
