@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from .checks import Check, Report
+from .knots import SAMPLE_SPACING_S, along
 
 GRAVITY = 9.81
 FEET = ("LF", "RF")
@@ -194,7 +195,7 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
     ratio = float(np.max(np.abs(tau) / np.asarray(robot.torque_limit)))
     joints = q[:, 7:]
     joint_violation = float(np.max(np.maximum(0.0, np.maximum(robot.position_lower - joints, joints - robot.position_upper))))
-    clearance, pair = _clearance(robot, scene, model, q)
+    clearance, pair = _clearance(robot, scene, model, t, q)
     past, both = _ends_past(robot, scene, model, q, forces, spans, t)
     checks = [
         Check("rnea_torque", rnea_worst <= TOL_RNEA, rnea_worst, TOL_RNEA, "max |RNEA(q,v,a) - J^T f - tau| over actuated joints (N·m)"),
@@ -211,7 +212,8 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
         Check("sole_tilt", sole_tilt <= TOL_SOLE_TILT, sole_tilt, TOL_SOLE_TILT, "max angle (rad) between a sole in contact and its surface"),
         Check("foot_rotation_in_contact", True, spin, float("inf"), "max sole angular speed in contact (rad/s), informative"),
         Check("no_force_off_contact", free_force <= TOL_FREE_FORCE, free_force, TOL_FREE_FORCE, "N on frames not in contact"),
-        Check("clearance", clearance >= -TOL_PENETRATION, clearance, -TOL_PENETRATION, f"min signed distance (m), {pair}"),
+        Check("clearance", clearance >= -TOL_PENETRATION, clearance, -TOL_PENETRATION,
+              f"min signed distance (m) at the knots and every {SAMPLE_SPACING_S:g} s between them, {pair}"),
         Check("impulse_velocity_jump", True, max(jumps), float("inf"), "largest velocity change at a landing (rad/s), informative"),
         Check("ends_past_obstacles", past, float(past), 1.0, "base and both soles beyond the obstacles crossed"),
         Check("ends_on_both_feet", both, float(both), 1.0, "both feet in contact and loaded at the end"),
@@ -260,7 +262,7 @@ def _robot_geometry(robot):
     return out
 
 
-def _clearance(robot, scene, model, q) -> tuple[float, str]:
+def _clearance(robot, scene, model, t, q) -> tuple[float, str]:
     if not scene.obstacles:
         return float("inf"), ""
     shapes = _robot_geometry(robot)
@@ -269,8 +271,8 @@ def _clearance(robot, scene, model, q) -> tuple[float, str]:
     request, result = coal.DistanceRequest(), coal.DistanceResult()
     identity = coal.Transform3s()
     best, pair = float("inf"), ""
-    for k in range(len(q)):
-        pin.forwardKinematics(model, data, q[k])
+    for time, configuration in along(model, t, q):
+        pin.forwardKinematics(model, data, configuration)
         for joint, placement, shape, name in shapes:
             M = data.oMi[joint] * placement
             transform = coal.Transform3s(M.rotation, M.translation)
@@ -278,7 +280,7 @@ def _clearance(robot, scene, model, q) -> tuple[float, str]:
                 result.clear()
                 d = coal.distance(shape, transform, obstacle, identity, request, result)
                 if d < best:
-                    best, pair = float(d), f"{name}/{obstacle_name} at t={k}"
+                    best, pair = float(d), f"{name}/{obstacle_name} at t={time:.3f} s"
     return best, pair
 
 

@@ -395,12 +395,12 @@ def test_unstable_contact_gains_are_refused(setup):
     assert decided > 350
     robot, scene, kin = setup
     with pytest.raises(SpecError) as error:
-        plan_dynamic(kin, robot, scene, replace(OPTIONS, dt=0.08))           # kd·dt = 2.4
+        plan_dynamic(kin, robot, scene, replace(OPTIONS, dt=0.15))           # kd·dt about 2.8 (kd 20 /s)
     assert error.value.field == "contact_damping" and "segment 1" in str(error.value)
     with pytest.raises(SpecError) as error:
-        build_nodes(kin, replace(OPTIONS, contact_stiffness=500.0))         # kp·dt² = 1.25 >= 4 - 3
+        build_nodes(kin, replace(OPTIONS, contact_stiffness=900.0))         # kp·dt² = 2.25 >= 4 - 2
     assert error.value.field == "contact_stiffness"
-    assert build_nodes(kin, replace(OPTIONS, dt=0.08, contact_damping=20.0, contact_stiffness=44.0))
+    assert build_nodes(kin, replace(OPTIONS, dt=0.11, contact_damping=15.0, contact_stiffness=30.0))
 
 
 def test_bad_options_name_the_field():
@@ -458,9 +458,11 @@ def test_robot_profile_options_reach_the_options(tmp_path):
         assert error.value.field == field and str(path) in str(error.value)
 
 
-def test_distance_residual_matches_coal_and_finite_differences():
+@pytest.mark.parametrize("lookback", [0.0, 0.03])
+def test_distance_residual_matches_coal_and_finite_differences(lookback):
     """The compiled coal-distance residual, used as Crocoddyl uses it (inside a CostModelResidual),
-    against coal.distance called directly from Python, and its Jacobian against central differences."""
+    against coal.distance called directly from Python, and its Jacobian against central differences.
+    With a lookback h (s), at the configuration q ⊕ (-h v), where the robot was h before the knot."""
     import coal
     import crocoddyl
     import pinocchio as pin
@@ -477,12 +479,13 @@ def test_distance_residual_matches_coal_and_finite_differences():
     obstacles = obstacle_shapes(scene)
     sill = [i for i, (name, _) in enumerate(obstacles) if name == "sill"][0]
     pairs = [(i, sill) for i in range(len(shapes))]
-    cost = crocoddyl.CostModelResidual(state, distance_residual(state, nu, shapes, obstacles, pairs))
+    cost = crocoddyl.CostModelResidual(state, distance_residual(state, nu, shapes, obstacles, pairs, lookback=lookback))
     rng = np.random.default_rng(3)
     q = robot.q0.copy()
     q[7:] += rng.uniform(-0.2, 0.2, size=model.nv - 6)
     q[0] += 0.02
-    x = np.concatenate([q, np.zeros(model.nv)])
+    v = rng.uniform(-1.0, 1.0, size=model.nv)          # rad/s, m/s: the base moves and turns too
+    x = np.concatenate([q, v])
 
     def evaluate(xx, diff=False):
         pdata = model.createData()
@@ -494,11 +497,13 @@ def test_distance_residual_matches_coal_and_finite_differences():
             return np.array(data.residual.r), np.atleast_2d(np.array(data.residual.Rx)), pdata
         return np.array(data.residual.r)
 
-    r, Rx, pdata = evaluate(x, diff=True)
+    r, Rx, _ = evaluate(x, diff=True)
     assert np.all(r > 0.0) and np.all(r < 0.6)
     request, result = coal.DistanceRequest(), coal.DistanceResult()
+    kinematics = model.createData()
+    pin.forwardKinematics(model, kinematics, pin.integrate(model, q, -lookback * v))
     for value, shape in zip(r, shapes):
-        placement = pdata.oMi[shape.joint] * shape.placement
+        placement = kinematics.oMi[shape.joint] * shape.placement
         expected = coal.distance(shape.shape, coal.Transform3s(placement.rotation, placement.translation),
                                  obstacles[sill][1], coal.Transform3s(), request, result)
         assert abs(value - expected) < 1e-12
@@ -509,6 +514,10 @@ def test_distance_residual_matches_coal_and_finite_differences():
         dx[i] = eps
         numeric[:, i] = (evaluate(state.integrate(x, dx)) - evaluate(state.integrate(x, -dx))) / (2 * eps)
     assert np.allclose(Rx, numeric, atol=1e-5), np.abs(Rx - numeric).max()
+    if lookback:
+        assert np.abs(Rx[:, model.nv:]).max() > 1e-3      # the velocity part is really there
+    else:
+        assert not Rx[:, model.nv:].any()
 
 
 def test_bounded_distance_residual_gives_the_exact_barrier():

@@ -15,12 +15,21 @@
 //
 // The action models that own this residual run pinocchio::computeAllTerms before the costs, so
 // data.oMi and data.J are current when calc and calcDiff are called (as for Crocoddyl's own frame
-// residuals). Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
+// residuals).
+//
+// Between knots: with `lookback` h > 0 (s) the distances are those at the configuration
+// q_h = q ⊕ (-h v) instead of q, x = (q, v). With the dynamic stage's symplectic Euler,
+// q[k] = q[k-1] ⊕ v[k] dt, so at knot k and h = s dt that is the configuration a fraction s of the
+// interval before the knot: the barrier then holds along the motion, not only at the knots. Its
+// kinematics are computed here, in a scratch pinocchio::Data of the calling thread, and its Jacobian
+// is the one at q_h times d q_h / d x (pinocchio::dIntegrate): non-zero in both the q and v parts. Written in C++ because the same residual in Python cost 0.5-0.7 s per FDDP iteration on
 // the G1 knee-knocker crossing (measured), more than the rest of the solver.
 
 #include "_residual.hpp"
 
 #include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 
 #include <coal/collision_data.h>
 #include <coal/distance.h>
@@ -57,6 +66,9 @@ struct ResidualDataShapeDistance : public ResidualDataAbstract {
   Eigen::Matrix<double, Eigen::Dynamic, 3> normals;  // unit normal robot -> obstacle, world frame
   Matrix6x jacobian;                                 // scratch: one joint's Jacobian
   coal::DistanceResult result;
+  Eigen::VectorXd q_back;                            // lookback > 0: the configuration q ⊕ (-h v)
+  Eigen::MatrixXd rows;                              // lookback > 0: the rows at q_back (tangent there)
+  Eigen::MatrixXd dq_dq, dq_dv;                      // lookback > 0: d q_back / d q and / d v
 };
 
 class ResidualModelShapeDistance : public ResidualModelAbstract {
@@ -66,13 +78,15 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   ResidualModelShapeDistance(std::shared_ptr<StateMultibody> state, std::size_t nu,
                              std::vector<RobotShape> shapes,
                              std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles,
-                             std::vector<Pair> pairs, double exact_below)
-      : ResidualModelAbstract(state, pairs.size(), nu, true, false, false),
+                             std::vector<Pair> pairs, double exact_below, double lookback)
+      : ResidualModelAbstract(state, pairs.size(), nu, true, lookback > 0.0, false),
         model_(state->get_pinocchio()),
         shapes_(std::move(shapes)),
         obstacles_(std::move(obstacles)),
         pairs_(std::move(pairs)),
-        exact_below_(exact_below) {
+        exact_below_(exact_below),
+        lookback_(lookback) {
+    if (!(lookback >= 0.0)) throw std::invalid_argument("ResidualModelShapeDistance: lookback must be >= 0 (s)");
     for (const Pair& pair : pairs_) {
       if (pair.shape >= shapes_.size() || pair.obstacle >= obstacles_.size()) {
         throw std::invalid_argument("ResidualModelShapeDistance: pair index out of range");
@@ -98,17 +112,24 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     }
   }
 
-  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
+  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x,
             const Eigen::Ref<const Eigen::VectorXd>&) override {
     ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
+    const pinocchio::DataTpl<double>* kinematics = d->pinocchio;
+    if (lookback_ > 0.0) {
+      pinocchio::DataTpl<double>& scratch = scratch_data();
+      pinocchio::integrate(*model_, x.head(model_->nq), -lookback_ * x.tail(model_->nv), d->q_back);
+      pinocchio::forwardKinematics(*model_, scratch, d->q_back);
+      kinematics = &scratch;
+    }
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
-      const double bound = lower_bound(i, d->pinocchio->oMi);
+      const double bound = lower_bound(i, kinematics->oMi);
       if (bound > exact_below_) {  // surely beyond the barrier: no coal call, no gradient
         d->r[i] = bound;
         d->normals.row(i).setZero();
         continue;
       }
-      d->r[i] = pair_distance(i, d->pinocchio->oMi, d->result);
+      d->r[i] = pair_distance(i, kinematics->oMi, d->result);
       const Eigen::Vector3d p1 = d->result.nearest_points[0];
       Eigen::Vector3d normal = d->result.normal;
       double norm = normal.norm();
@@ -141,22 +162,25 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     calc(data, x, unone_);
   }
 
-  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>&,
+  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x,
                 const Eigen::Ref<const Eigen::VectorXd>&) override {
     ResidualDataShapeDistance* d = static_cast<ResidualDataShapeDistance*>(data.get());
     const Eigen::Index nv = model_->nv;
     d->Rx.setZero();
-    for (std::size_t i = 0; i < pairs_.size(); ++i) {
-      const Eigen::Vector3d n = d->normals.row(i).transpose();
-      if (n.isZero()) continue;  // a pair beyond exact_below (calc): its row stays zero
-      const RobotShape& shape = shapes_[pairs_[i].shape];
-      d->jacobian.setZero();
-      pinocchio::getJointJacobian(*model_, *d->pinocchio, shape.joint, pinocchio::LOCAL_WORLD_ALIGNED, d->jacobian);
-      const Eigen::Vector3d r = d->points.row(i).transpose() - d->pinocchio->oMi[shape.joint].translation();
-      // point velocity = v_joint + w x r  =>  n . (v + w x r) = n . v + (r x n) . w
-      const Eigen::Vector3d rxn = r.cross(n);
-      d->Rx.row(i).head(nv) = -(n.transpose() * d->jacobian.topRows<3>() + rxn.transpose() * d->jacobian.bottomRows<3>());
+    if (lookback_ == 0.0) {
+      distance_rows(*d->pinocchio, *d, d->Rx.leftCols(nv));
+      return;
     }
+    // the configuration calc used (recomputed: the scratch data is shared by every node of the thread)
+    pinocchio::DataTpl<double>& scratch = scratch_data();
+    pinocchio::integrate(*model_, x.head(model_->nq), -lookback_ * x.tail(model_->nv), d->q_back);
+    pinocchio::computeJointJacobians(*model_, scratch, d->q_back);
+    d->rows.setZero();
+    distance_rows(scratch, *d, d->rows);
+    pinocchio::dIntegrate(*model_, x.head(model_->nq), -lookback_ * x.tail(model_->nv), d->dq_dq, pinocchio::ARG0);
+    pinocchio::dIntegrate(*model_, x.head(model_->nq), -lookback_ * x.tail(model_->nv), d->dq_dv, pinocchio::ARG1);
+    d->Rx.leftCols(nv).noalias() = d->rows * d->dq_dq;
+    d->Rx.rightCols(nv).noalias() = -lookback_ * (d->rows * d->dq_dv);
   }
 
   void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const Eigen::Ref<const Eigen::VectorXd>& x) override {
@@ -173,8 +197,43 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   }
 
   std::size_t pair_count() const { return pairs_.size(); }
+  double lookback() const { return lookback_; }
 
  private:
+  /// Each pair's row d(distance)/dq at the placements and joint Jacobians of `kinematics`, from the
+  /// witness points and normals of calc; rows of pairs beyond exact_below stay as they are (zero).
+  template <typename Rows>
+  void distance_rows(const pinocchio::DataTpl<double>& kinematics, ResidualDataShapeDistance& d, Rows&& rows) const {
+    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const Eigen::Vector3d n = d.normals.row(i).transpose();
+      if (n.isZero()) continue;  // a pair beyond exact_below (calc)
+      const RobotShape& shape = shapes_[pairs_[i].shape];
+      d.jacobian.setZero();
+      pinocchio::getJointJacobian(*model_, kinematics, shape.joint, pinocchio::LOCAL_WORLD_ALIGNED, d.jacobian);
+      const Eigen::Vector3d r = d.points.row(i).transpose() - kinematics.oMi[shape.joint].translation();
+      // point velocity = v_joint + w x r  =>  n . (v + w x r) = n . v + (r x n) . w
+      const Eigen::Vector3d rxn = r.cross(n);
+      rows.row(i) = -(n.transpose() * d.jacobian.topRows<3>() + rxn.transpose() * d.jacobian.bottomRows<3>());
+    }
+  }
+
+  /// A pinocchio::Data of this residual's model for the calling thread (lookback > 0), made on first
+  /// use and again only when the thread meets another model. One per thread rather than one per node:
+  /// a pinocchio::Data is ~1.7 MB here, and a node's calc and calcDiff each recompute what they read.
+  pinocchio::DataTpl<double>& scratch_data() const {
+    struct Scratch {
+      std::weak_ptr<pinocchio::ModelTpl<double>> model;   // keeps its control block: no address reuse
+      std::unique_ptr<pinocchio::DataTpl<double>> data;
+    };
+    thread_local Scratch scratch;
+    const bool same = !scratch.model.owner_before(model_) && !model_.owner_before(scratch.model) && scratch.data;
+    if (!same) {
+      scratch.model = model_;
+      scratch.data = std::make_unique<pinocchio::DataTpl<double>>(*model_);
+    }
+    return *scratch.data;
+  }
+
   /// A lower bound (m) of pair i's distance: from the shape's bounding sphere to the obstacle's box.
   template <typename Placements>
   double lower_bound(std::size_t i, const Placements& oMi) const {
@@ -200,6 +259,7 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   std::vector<std::shared_ptr<coal::CollisionGeometry>> obstacles_;
   std::vector<Pair> pairs_;
   double exact_below_;
+  double lookback_;                // s: the distances are those at q ⊕ (-lookback v) (0: at q)
   std::vector<coal::AABB> boxes_;  // obstacles' world boxes
   coal::DistanceRequest request_;
   coal::Transform3s identity_;
@@ -215,6 +275,13 @@ ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance*
   points.setZero();
   normals.setZero();
   jacobian.setZero();
+  if (model->lookback() > 0.0) {
+    const Eigen::Index nq = model->get_state()->get_nq(), nv = model->get_state()->get_nv();
+    q_back = Eigen::VectorXd::Zero(nq);
+    rows = Eigen::MatrixXd::Zero(model->get_nr(), nv);
+    dq_dq = Eigen::MatrixXd::Zero(nv, nv);
+    dq_dv = Eigen::MatrixXd::Zero(nv, nv);
+  }
 }
 
 // Python: ShapeDistanceResidual(state, nu, shapes, obstacles, pairs, exact_below) with
@@ -222,9 +289,10 @@ ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance*
 //   obstacles   = [coal geometry in world coordinates, ...]
 //   pairs       = [(shape index, obstacle index), ...]
 //   exact_below = distance (m) above which a pair surely beyond it is bounded, not computed (inf: never)
+//   lookback    = h (s): the distances at q ⊕ (-h v) (0: at q)
 std::shared_ptr<ResidualModelShapeDistance> make_residual(std::shared_ptr<StateMultibody> state, std::size_t nu,
                                                           bp::object shapes, bp::object obstacles, bp::object pairs,
-                                                          double exact_below) {
+                                                          double exact_below, double lookback) {
   std::vector<RobotShape> robot_shapes;
   for (bp::ssize_t i = 0; i < bp::len(shapes); ++i) {
     bp::object item = shapes[i];
@@ -244,7 +312,7 @@ std::shared_ptr<ResidualModelShapeDistance> make_residual(std::shared_ptr<StateM
     index_pairs.push_back(Pair{bp::extract<std::size_t>(item[0]), bp::extract<std::size_t>(item[1])});
   }
   return std::make_shared<ResidualModelShapeDistance>(state, nu, std::move(robot_shapes), std::move(obstacle_geometries),
-                                                      std::move(index_pairs), exact_below);
+                                                      std::move(index_pairs), exact_below, lookback);
 }
 
 }  // namespace mcplan
@@ -258,8 +326,11 @@ BOOST_PYTHON_MODULE(_distance) {
       "ShapeDistanceResidual",
       "Signed coal distances (m) between robot shapes and fixed obstacles, one per pair (compiled).", bp::no_init)
       .def("__init__", bp::make_constructor(&mcplan::make_residual, bp::default_call_policies(),
-                                            bp::args("state", "nu", "shapes", "obstacles", "pairs", "exact_below")))
+                                            bp::args("state", "nu", "shapes", "obstacles", "pairs", "exact_below",
+                                                     "lookback")))
       .add_property("pair_count", &mcplan::ResidualModelShapeDistance::pair_count)
+      .add_property("lookback", &mcplan::ResidualModelShapeDistance::lookback,
+                    "h (s): the distances are those at q ⊕ (-h v), x = (q, v) (0: at q).")
       .def("distances", &mcplan::ResidualModelShapeDistance::distances,
            (bp::arg("self"), bp::arg("data"), bp::arg("exact_below") = std::numeric_limits<double>::infinity()),
            "Signed distance (m) of every pair at the joint placements of a pinocchio.Data (after forwardKinematics); "

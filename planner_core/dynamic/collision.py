@@ -86,11 +86,13 @@ def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: float = math.inf):
+def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: float = math.inf, lookback: float = 0.0):
     """The compiled residual (see the module docstring): signed distances (m) of `pairs`, each
     (index into `shapes`, index into `obstacles`); `obstacles` as from obstacle_shapes. A pair whose
     cheap lower bound exceeds `exact_below` (m) takes that bound, with a zero Jacobian row, instead
-    of coal's distance: exact for a barrier that acts only below it (its `distances` stay exact)."""
+    of coal's distance: exact for a barrier that acts only below it (its `distances` stay exact).
+    With `lookback` h > 0 (s) the distances are those at q ⊕ (-h v) for the state x = (q, v): between
+    knots, where q[k] = q[k-1] ⊕ v[k] dt (symplectic Euler), h = s dt is a fraction s back from knot k."""
     return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
                                            [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs],
-                                           float(exact_below))
+                                           float(exact_below), float(lookback))

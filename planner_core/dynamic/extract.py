@@ -7,6 +7,7 @@ from types import MappingProxyType
 import numpy as np
 import pinocchio as pin
 
+from ..knots import along
 from ..sequence import FEET, FRAMES, HANDS
 from .collision import distance_residual, obstacle_shapes
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
@@ -160,7 +161,7 @@ def measure(dp, kin_plan, robot, scene, shapes, t, q, v, forces, jumps, spans):
                 k = int(np.argmin(np.abs(t - times[j + 1])))
                 target = kin_plan.trajectories[f].position(times[j + 1])[0]
                 target_errors.append((j, f, float(np.linalg.norm(positions[f][k] - target))))
-    clearance, pair = min_clearance(dp, shapes, scene, q)
+    clearance, pair = min_clearance(dp, shapes, scene, t, q)
     past, both = ends_past(kin_plan, robot, scene, q[-1], positions, forces, spans, t)
     return dict(
         max_friction_violation=friction, max_cop_violation_m=cop, max_contact_speed=slip,
@@ -171,9 +172,9 @@ def measure(dp, kin_plan, robot, scene, shapes, t, q, v, forces, jumps, spans):
     )
 
 
-def min_clearance(dp, shapes, scene, q) -> tuple[float, str]:
-    """Smallest signed distance (m) between the robot's collision shapes and the obstacles over all
-    knots, and its pair (coal, through the compiled residual's every-pair distances: exact below the
+def min_clearance(dp, shapes, scene, t, q) -> tuple[float, str]:
+    """Smallest signed distance (m) between the robot's collision shapes and the obstacles at all
+    knots and between them (knots.along), and its pair (coal, through the compiled residual's every-pair distances: exact below the
     best so far, which is all the minimum needs)."""
     if not scene.obstacles or not shapes:
         return float("inf"), ""
@@ -182,7 +183,7 @@ def min_clearance(dp, shapes, scene, q) -> tuple[float, str]:
     probe = distance_residual(dp.state, dp.actuation.nu, shapes, obstacles, pairs)
     data = dp.model.createData()
     best, pair = float("inf"), ""
-    for configuration in q:
+    for _, configuration in along(dp.model, t, q):
         pin.forwardKinematics(dp.model, data, configuration)
         distances = np.asarray(probe.distances(data, best))   # exact wherever it can beat the best so far
         k = int(np.argmin(distances))

@@ -69,7 +69,11 @@ class DynamicOptions:
 
     knots:  knots per segment; None means `ceil(duration / dt)` each. The paper used
             (80, 150, 80, 150, 100) for G1's five knee-knocker segments.
-    dt:     knot spacing (s) when `knots` is None.
+    dt:     knot spacing (s) when `knots` is None. 0.06 (it was 0.04): with the contact gains scaled to
+            keep contact_damping·dt and contact_stiffness·dt² about as they were (30 and 100 at 0.04 s),
+            the knee-knocker crossings take about as many iterations over 2/3 of the knots. Measured
+            with barriers at the knots only: G1 36 iterations against 32, Valkyrie 54 against 46,
+            ergoCub 67 against 70, every check passing; with 30 and 100 at 0.06 s, ergoCub took 99.
     friction: Coulomb μ per surface name; others use `default_friction` (DEFAULT_FRICTION).
     friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
     friction_margin: fraction of μ kept free in the cone barrier (the solve uses (1 - margin) μ; the
@@ -93,6 +97,13 @@ class DynamicOptions:
             a thigh 5.7 cm inside the sill; with both it converges clear of the sill.
     collision_margin: distance (m) below which the barrier acts.
     collision_activation: pairs within this distance (m) at a knot's configuration get a barrier there.
+    collision_samples: configurations between two consecutive knots, evenly spaced, that get the
+            barrier too (on the pairs that have one at both knots): the knots are 0.06 s apart and a
+            swinging foot moves up to ~0.8 m/s, so with barriers at the knots only the links cut into
+            the sill between them (measured on the knee-knocker at 0.04 s knots: ergoCub 2.3 cm,
+            Valkyrie 1.5 cm, both clear at every knot). Each is a coal-distance residual at
+            q[k] ⊕ (-s dt v[k]) of knot k's state, the configuration a fraction s of the interval
+            before it (see collision.distance_residual).
     collision_rounds: after a solve, re-choose the pairs at the solution and, if that adds any,
             continue from it (at most this many times, within the same budget). The first pairs come
             from the IK guess, which can be far from where the links go: on Valkyrie an elbow ended
@@ -112,14 +123,15 @@ class DynamicOptions:
     contact_damping: Baumgarte velocity gain (1/s) of the contact models. With contact_stiffness it must
             keep the Euler-discretised contact stable at every segment's knot spacing dt:
             contact_damping·dt < 2 and contact_stiffness·dt² < 4 - 2 contact_damping·dt (a SpecError
-            otherwise; at dt 0.08 the defaults break the first and FDDP stalled at once). For coarser
-            knots scale the gains: at dt 0.06, 20 and 44 (measured: G1 converges, every check passes).
+            otherwise; at dt 0.08 30 /s broke the first and FDDP stalled at once). 20 /s and 44 /s² (at
+            dt 0.06: 1.2 and 0.16) are 30 and 100 at dt 0.04 scaled by dt and dt²; for finer knots the
+            same gains stay stable, for coarser ones scale them alike.
     contact_stiffness: Baumgarte position gain (1/s²) towards the planned contact placement. With 0 the
             Euler-discretised contacts drifted: on the G1 crossing a stance sole moved 2 cm and sank
             1.4 cm into the floor, on Valkyrie 7.7 cm and 4.7 cm, each within the 1 cm/s slip bar.
-            At 100 they stay within 5 mm on all three crossings. 25 and 50 let G1 converge sooner
-            (125 and 132 iterations, against 169) but at 50 Valkyrie slips at 1.01 cm/s and ergoCub
-            fails joint limits, slip and clearance (measured).
+            At 100 (0.04 s knots) they stay within 5 mm on all three crossings; at 0.04 s knots 50
+            let Valkyrie slip at 1.01 cm/s and ergoCub fail joint limits, slip and clearance. At 44
+            and 0.06 s knots every contact stays within 1 cm (bench/dynamic.py: "contacts hold").
     initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
             G1 knee-knocker it converges in 53 iterations at cost 4839 passing every check, where the
             paper's "static" guess converges in 68 at 4940 with friction at 1.9e-3 m g; with the
@@ -169,7 +181,7 @@ class DynamicOptions:
     """
 
     knots: tuple[int, ...] | None = None
-    dt: float = 0.04
+    dt: float = 0.06
     friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     default_friction: float = DEFAULT_FRICTION
     friction_facets: int = 4
@@ -185,8 +197,9 @@ class DynamicOptions:
     collision_margin: float = 0.02
     collision_activation: float = 0.10
     collision_rounds: int = 2
-    contact_damping: float = 30.0
-    contact_stiffness: float = 100.0
+    collision_samples: int = 1
+    contact_damping: float = 20.0
+    contact_stiffness: float = 44.0
     locked_joints: tuple[str, ...] = ()
     armature: float = 0.05
     contact_inverse_damping: float = 0.0
@@ -217,6 +230,8 @@ class DynamicOptions:
                             "pairs must get their barrier before it acts")
         if self.collision_rounds < 0:
             raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
+        if self.collision_samples < 0:
+            raise SpecError("DynamicOptions", "collision_samples", "must be non-negative (0: at the knots only)")
         if self.plateau_window < 0:
             raise SpecError("DynamicOptions", "plateau_window", "must be non-negative (0 turns it off)")
         if self.relative_stop < 0.0:

@@ -384,15 +384,27 @@ class ProblemBuilder:
                                             np.concatenate([self.boxes[f][1][index] for f in frames]))
         self._add(costs, "region", residual, self.w.region, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
-    def _collision(self, costs, pairs):
-        if not pairs:
-            return
-        # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
-        residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, pairs, self.options.collision_margin)
-        lb = np.full(len(pairs), self.options.collision_margin)
-        ub = np.full(len(pairs), BIG)
-        self._add(costs, "collision", residual, self.w.collision,
-                  crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub)))
+    def _collision(self, costs, pairs, between_pairs, interval: float):
+        """Barriers on the collision `pairs` at the knot and on `between_pairs` at collision_samples
+        configurations evenly spaced over the `interval` (s) before it (see DynamicOptions)."""
+        samples = self.options.collision_samples
+        for name, chosen, lookback in [("collision", pairs, 0.0)] + [
+                (f"collision_between_{j}", between_pairs, interval * j / (samples + 1)) for j in range(1, samples + 1)]:
+            if not chosen:
+                continue
+            # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
+            residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, chosen,
+                                         self.options.collision_margin, lookback)
+            bounds = crocoddyl.ActivationBounds(np.full(len(chosen), self.options.collision_margin), np.full(len(chosen), BIG))
+            self._add(costs, name, residual, self.w.collision, crocoddyl.ActivationModelQuadraticBarrier(bounds))
+
+    def _between(self, pairs_per_node, index: int) -> tuple[tuple, float]:
+        """The pairs with a barrier between knots index-1 and index (those with one at both knots) and
+        that interval (s): none after an impulse node or at the first knot (no time passes before them)."""
+        if index == 0 or self.nodes[index - 1].kind != "running" or not self.options.collision_samples:
+            return (), 0.0
+        shared = set(map(tuple, pairs_per_node[index])) & set(map(tuple, pairs_per_node[index - 1]))
+        return tuple(sorted(shared)), float(self.nodes[index - 1].dt)
 
     # ---------------------------------------------------------------- contacts
     def _contacts(self, node: Node):
@@ -433,7 +445,7 @@ class ProblemBuilder:
             pairs_per_node = self.pairs_at(collision_configurations)
         models, contact_costs = [], []
         for index, node in enumerate(nodes):
-            model, costs = self._node_model(index, node, pairs_per_node[index])
+            model, costs = self._node_model(index, node, pairs_per_node[index], *self._between(pairs_per_node, index))
             models.append(model)
             contact_costs.append(costs)
         problem = crocoddyl.ShootingProblem(self.x0, models[:-1], models[-1])
@@ -450,9 +462,10 @@ class ProblemBuilder:
         contact_costs = list(dp.contact_costs_per_node)
         for index, node in enumerate(self.nodes):
             pairs = tuple(map(tuple, pairs_per_node[index]))
-            if pairs == dp.pairs_per_node[index]:
+            between = self._between(pairs_per_node, index)
+            if pairs == dp.pairs_per_node[index] and between == self._between(dp.pairs_per_node, index):
                 continue
-            model, contact_costs[index] = self._node_model(index, node, pairs)
+            model, contact_costs[index] = self._node_model(index, node, pairs, *between)
             dp.problem.updateModel(index, model)
         return replace(dp, **self._pair_fields(pairs_per_node, contact_costs))
 
@@ -462,9 +475,10 @@ class ProblemBuilder:
         return dict(pairs_per_node=pairs, collision_pairs=sum(len(p) for p in pairs),
                     contact_costs_per_node=tuple(tuple(c) for c in contact_costs))
 
-    def _node_model(self, index: int, node: Node, pairs):
-        """The action model of node `index` with barriers on the collision `pairs`, and its contact
-        barriers (CostModelSum, name, weight) for the warm-up."""
+    def _node_model(self, index: int, node: Node, pairs, between_pairs=(), interval: float = 0.0):
+        """The action model of node `index` with barriers on the collision `pairs` (and `between_pairs`
+        over the `interval` before it: see _collision), and its contact barriers (owner, name,
+        weight) for the warm-up."""
         self._index = index
         refs = {f: self.references[f][index] for f in FRAMES}
         if node.kind == "impulse":
@@ -489,7 +503,7 @@ class ProblemBuilder:
         else:
             self._regularisation(costs, self.w.posture, self.w.velocity)
             self._control(costs)
-            self._collision(costs, pairs)
+            self._collision(costs, pairs, between_pairs, interval)
             self._region_barrier(costs, node, index)
         total, contact_costs = costs.built()
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
