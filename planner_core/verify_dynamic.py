@@ -4,8 +4,9 @@ Nothing here uses the solver's models or residuals: dynamics are re-derived with
 frame Jacobians, friction and centre of pressure from the reported wrenches with the true (circular)
 cone and the robot profile's sole rectangle, slip from frame velocities, drift and sole pose (height
 and tilt against the surface) from placements, clearance with coal on geometry built here from the
-robot's collision model. Only the physical model is shared: the robot's Pinocchio model with the
-armature (rotor inertia) the plan says it used.
+robot's collision model, at the knots and every knots.SAMPLE_SPACING_S between them. Only the
+physical model is shared: the robot's Pinocchio model with the armature (rotor inertia) the plan says
+it used.
 
     report = verify_dynamic(plan, robot, scene)          # plan: DynamicPlan or its JSON dict
     report.passed, report.check("rnea_torque").value

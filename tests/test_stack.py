@@ -26,12 +26,18 @@ RTOL = 1e-10
 
 
 @pytest.fixture(scope="module")
-def crossing():
+def built():
+    """(builder, problem) of the G1 crossing on coarse knots, collision pairs chosen at the IK guess."""
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
     coarse = DynamicOptions(knots=(4, 4, 4, 4, 4), contact_damping=1.0, contact_stiffness=1.0)   # (gains stable at 0.75 s)
     builder = ProblemBuilder(kin, robot, scene, coarse)
-    dp = builder.build(collision_configurations=ik_configurations(builder, robot))   # pairs near the sill
+    return builder, builder.build(collision_configurations=ik_configurations(builder, robot))   # pairs near the sill
+
+
+@pytest.fixture(scope="module")
+def crossing(built):
+    _, dp = built
     rng = np.random.default_rng(3)
     nq, nv = dp.model.nq, dp.model.nv
     joints = lambda: np.concatenate([np.zeros(7), 0.05 * rng.standard_normal(nq - 7)])
@@ -106,3 +112,40 @@ def test_term_weights_are_read_and_set_by_name(crossing):
         owner.weight("nothing")
     with pytest.raises(Exception, match="must be >= 0"):
         owner.set_weight(name, -1.0)
+
+
+def test_collision_barriers_between_knots_sit_half_way_through_the_interval_before(built):
+    """Node n's collision_between_1 term: the pairs with a barrier at both knots n-1 and n, measured at
+    the configuration half-way from knot n-1 to knot n. For a rollout, q[n] = q[n-1] ⊕ v[n] dt, that is
+    q[n-1] ⊕ v[n] dt/2: compared with coal distances there (the same cheap bounds beyond the margin)."""
+    import pinocchio as pin
+
+    from planner_core.dynamic.collision import distance_residual
+
+    builder, dp = built
+    model, rng = dp.model, np.random.default_rng(7)
+    margin = builder.options.collision_margin
+    checked = 0
+    for n in range(1, len(dp.nodes) - 1):
+        costs = node_costs(dp, n)[0]
+        names = set(costs.costs["stack"].cost.names) if "stack" in [i.key() for i in costs.costs] else set()
+        shared = sorted(set(dp.pairs_per_node[n]) & set(dp.pairs_per_node[n - 1]))
+        before = dp.nodes[n - 1]
+        if before.kind != "running" or dp.nodes[n].kind != "running" or not shared:
+            assert "collision_between_1" not in names, n
+            continue
+        term = costs.costs["stack"].cost.cost("collision_between_1").residual
+        assert term.lookback == pytest.approx(before.dt / 2) and term.nr == len(shared)
+        q_before = pin.integrate(model, dp.x0[: model.nq], 0.05 * rng.standard_normal(model.nv))
+        v = 0.5 * rng.standard_normal(model.nv)                     # rad/s, m/s over the interval
+        x = np.concatenate([pin.integrate(model, q_before, v * before.dt), v])
+        cost = crocoddyl.CostModelResidual(dp.state, term)
+        collector = crocoddyl.DataCollectorMultibody(model.createData())   # (unused: the term computes its own kinematics)
+        data = cost.createData(collector)
+        cost.calc(data, x, np.zeros(term.nu))
+        kinematics = model.createData()
+        pin.forwardKinematics(model, kinematics, pin.integrate(model, q_before, v * before.dt / 2))
+        probe = distance_residual(dp.state, term.nu, builder.shapes, builder.obstacles, shared)
+        np.testing.assert_allclose(data.residual.r, probe.distances(kinematics, margin), rtol=0, atol=1e-6)   # GJK tolerance
+        checked += 1
+    assert checked >= 3

@@ -163,6 +163,11 @@ class DynamicOptions:
             (solve.set_openmp_threads: DESIGN.md's 2-core pitfall); the workbench's background job
             uses 1, since the GUI and its kinematic replans share the machine.
     stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
+    regularisation_growth: the factor FDDP's regularisation grows by after a step of at most 1 % (its
+            reg_incFactor; Crocoddyl's default is 10). Where the line search fails at every step length,
+            the next step needed about 1e-2 from 1e-9: in tens that took 7 iterations in a row on the
+            ergoCub crossing, twice, in thousands 3 (84 -> 77 iterations; G1 and Valkyrie, which have
+            no such runs of failures, unchanged at 33 and 51; measured).
     relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
             expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
             the absolute 1e-5 went on from iteration ~100 to 168, lowering the cost by 0.5 % and
@@ -210,6 +215,7 @@ class DynamicOptions:
     time_limit_s: float = 600.0
     threads: int = 2
     stop_threshold: float = 1e-5
+    regularisation_growth: float = 1e3
     relative_stop: float = 1e-3
     plateau_window: int = 10
     solver: str = "auto"
@@ -240,6 +246,8 @@ class DynamicOptions:
             raise SpecError("DynamicOptions", "warmup_scale", "must be in (0, 1] (1 turns the warm-up off)")
         if not 0.0 <= self.friction_margin < 1.0:
             raise SpecError("DynamicOptions", "friction_margin", "must be in [0, 1)")
+        if not self.regularisation_growth > 1.0:
+            raise SpecError("DynamicOptions", "regularisation_growth", "must be above 1")
         if self.threads < 1:
             raise SpecError("DynamicOptions", "threads", "must be at least 1")
         object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))
