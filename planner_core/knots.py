@@ -13,8 +13,10 @@ from typing import Iterator
 import numpy as np
 import pinocchio as pin
 
-#: Longest time (s) between two configurations that `along` yields.
-SAMPLE_SPACING_S = 0.02
+#: Longest time (s) between two configurations that `along` yields. On the knee-knocker crossings
+#: (0.06 s knots) the minimum clearance at 0.01 s is the one at 0.005 s; at 0.02 s G1's was 1.8 mm
+#: too high (measured).
+SAMPLE_SPACING_S = 0.01
 
 
 def along(model: pin.Model, t: np.ndarray, q: np.ndarray, spacing: float = SAMPLE_SPACING_S) -> Iterator[tuple[float, np.ndarray]]:
