@@ -66,8 +66,6 @@ struct ResidualDataShapeDistance : public ResidualDataAbstract {
   Eigen::Matrix<double, Eigen::Dynamic, 3> normals;  // unit normal robot -> obstacle, world frame
   Matrix6x jacobian;                                 // scratch: one joint's Jacobian
   coal::DistanceResult result;
-  coal::DistanceRequest request;                     // the model's, warm-starting each pair's support search
-  std::vector<coal::support_func_guess_t> hints;     // per pair: the support vertices GJK ended on last time
   Eigen::VectorXd q_back;                            // lookback > 0: the configuration q ⊕ (-h v)
   Eigen::MatrixXd rows;                              // lookback > 0: the rows at q_back (tangent there)
   Eigen::MatrixXd dq_dq, dq_dv;                      // lookback > 0: d q_back / d q and / d v
@@ -131,14 +129,7 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
         d->normals.row(i).setZero();
         continue;
       }
-      // GJK starts from coal's default direction, its support searches (hill climbing on the hull)
-      // from the vertices where they ended for this pair at this node last time instead of vertex 0:
-      // fewer steps. Where supports tie, GJK may take other vertices and end elsewhere within its
-      // tolerance (on the ergoCub crossing the solve then took 68 iterations instead of 77).
-      d->request.cached_gjk_guess = coal::Vec3s(1, 0, 0);
-      d->request.cached_support_func_guess = d->hints[i];
-      d->r[i] = pair_distance(i, kinematics->oMi, d->result, d->request);
-      d->hints[i] = d->result.cached_support_func_guess;
+      d->r[i] = pair_distance(i, kinematics->oMi, d->result);
       const Eigen::Vector3d p1 = d->result.nearest_points[0];
       Eigen::Vector3d normal = d->result.normal;
       double norm = normal.norm();
@@ -162,7 +153,7 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
     coal::DistanceResult result;
     for (std::size_t i = 0; i < pairs_.size(); ++i) {
       const double bound = lower_bound(i, data.oMi);
-      out.append(bound > exact_below ? bound : pair_distance(i, data.oMi, result, request_));
+      out.append(bound > exact_below ? bound : pair_distance(i, data.oMi, result));
     }
     return out;
   }
@@ -206,7 +197,6 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   }
 
   std::size_t pair_count() const { return pairs_.size(); }
-  const coal::DistanceRequest& request() const { return request_; }
   double lookback() const { return lookback_; }
 
  private:
@@ -255,13 +245,12 @@ class ResidualModelShapeDistance : public ResidualModelAbstract {
   }
 
   template <typename Placements>
-  double pair_distance(std::size_t i, const Placements& oMi, coal::DistanceResult& result,
-                       const coal::DistanceRequest& request) const {
+  double pair_distance(std::size_t i, const Placements& oMi, coal::DistanceResult& result) const {
     const RobotShape& shape = shapes_[pairs_[i].shape];
     const pinocchio::SE3 oMs = oMi[shape.joint] * shape.placement;
     const coal::Transform3s transform(oMs.rotation(), oMs.translation());
     result.clear();
-    return coal::distance(shape.geometry.get(), transform, obstacles_[pairs_[i].obstacle].get(), identity_, request,
+    return coal::distance(shape.geometry.get(), transform, obstacles_[pairs_[i].obstacle].get(), identity_, request_,
                           result);
   }
 
@@ -283,9 +272,6 @@ ResidualDataShapeDistance::ResidualDataShapeDistance(ResidualModelShapeDistance*
       normals(model->get_nr(), 3),
       jacobian(6, model->get_state()->get_nv()) {
   pinocchio = multibody_data(shared, "ResidualModelShapeDistance");
-  request = model->request();
-  request.gjk_initial_guess = coal::GJKInitialGuess::CachedGuess;
-  hints.assign(model->get_nr(), coal::support_func_guess_t::Zero());
   points.setZero();
   normals.setZero();
   jacobian.setZero();
