@@ -74,6 +74,7 @@ class DynamicOptions:
             the knee-knocker crossings take about as many iterations over 2/3 of the knots. Measured
             with barriers at the knots only: G1 36 iterations against 32, Valkyrie 54 against 46,
             ergoCub 67 against 70, every check passing; with 30 and 100 at 0.06 s, ergoCub took 99.
+            ergoCub's profile sets 0.07 (robots/ergocub.toml says why).
     friction: Coulomb μ per surface name; others use `default_friction` (DEFAULT_FRICTION).
     friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
     friction_margin: fraction of μ kept free in the cone barrier (the solve uses (1 - margin) μ; the
