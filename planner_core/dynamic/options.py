@@ -170,9 +170,12 @@ class DynamicOptions:
             ergoCub crossing, twice, in thousands 3 (84 -> 77 iterations; G1 and Valkyrie, which have
             no such runs of failures, unchanged at 33 and 51; measured).
     relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
-            expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. On the G1 crossing
-            the absolute 1e-5 went on from iteration ~100 to 168, lowering the cost by 0.5 % and
-            changing no check of the verification (measured), at 0.5 s per iteration.
+            expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. 2e-3 (it was
+            1e-3): on the knee-knocker crossings the iterations 1e-3 adds lower Valkyrie's cost by
+            0.02 % (44 -> 51 iterations) and ergoCub's by 0.3 % (58 -> 71) and change no check of the
+            verification; G1 stops at 33 either way (measured). At 3e-3 Valkyrie stopped 0.98 cm into
+            the sill, against -0.79 cm at 2e-3. Earlier, on the G1 crossing, the absolute 1e-5 went on
+            from iteration ~100 to 168, lowering the cost by 0.5 % and changing no check.
     plateau_window: also stop, converged, at a feasible iterate whose cost fell by less than
             relative_stop × cost over the last plateau_window iterations (from a feasible iterate; 0
             turns it off). On the ergoCub crossing the expected improvement stayed above the relative
@@ -217,7 +220,7 @@ class DynamicOptions:
     threads: int = 2
     stop_threshold: float = 1e-5
     regularisation_growth: float = 1e3
-    relative_stop: float = 1e-3
+    relative_stop: float = 2e-3
     plateau_window: int = 10
     solver: str = "auto"
     weights: DynamicWeights = field(default_factory=DynamicWeights)
