@@ -121,13 +121,13 @@ def test_the_line_search_in_pairs_takes_the_steps_of_crocoddyls(problem, kind):
             solver = getattr(_riccati, kind)(dp.problem)
             if count == 2:
                 with_its_twin(solver, xs, us)
-            datas = [id(d) for d in dp.problem.runningDatas]
+            datas = _riccati.data_addresses(dp.problem)
             log = crocoddyl.CallbackLogger()
             solver.setCallbacks([log])
             solver.solve(xs, us, 12, False, 1e-9)
             runs.append((np.array(log.costs), np.array(log.ffeass), np.array(log.steps), np.array(solver.xs)))
             paired.append(solver.paired_line_searches)
-            assert [id(d) for d in dp.problem.runningDatas] == datas
+            assert _riccati.data_addresses(dp.problem) == datas
             costs = [d.cost for d in dp.problem.runningDatas]
             dp.problem.calc(solver.xs, solver.us)
             np.testing.assert_allclose(costs, [d.cost for d in dp.problem.runningDatas], rtol=1e-12)

@@ -47,6 +47,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <exception>
 #include <memory>
@@ -435,6 +436,17 @@ bool solve(Solver& self, const std::vector<Eigen::VectorXd>& init_xs, const std:
   return self.solve(init_xs, init_us, maxiter, is_feasible, init_reg);
 }
 
+// The addresses of a problem's action datas (T running, then the terminal one): which objects the
+// problem holds. (Python's id() of `problem.runningDatas` items names short-lived wrappers, not datas.)
+bp::list data_addresses(const mcplan::ShootingProblem& problem) {
+  bp::list addresses;
+  for (const std::shared_ptr<mcplan::ActionDataAbstract>& data : problem.get_runningDatas()) {
+    addresses.append(reinterpret_cast<std::uintptr_t>(data.get()));
+  }
+  addresses.append(reinterpret_cast<std::uintptr_t>(problem.get_terminalData().get()));
+  return addresses;
+}
+
 template <class Solver, class Base>
 void bind(const char* name, const char* doc) {
   bp::class_<Solver, bp::bases<Base>, boost::noncopyable>(
@@ -451,6 +463,8 @@ void bind(const char* name, const char* doc) {
 
 BOOST_PYTHON_MODULE(_riccati) {
   bp::import("crocoddyl");
+  bp::def("data_addresses", &data_addresses, bp::args("problem"),
+          "The addresses of the problem's action datas, running then terminal (identity, not Python ids).");
   bind<mcplan::SolverFDDP, crocoddyl::SolverFDDP>(
       "SolverFDDP", "crocoddyl.SolverFDDP with its backward pass compiled for this CPU and its line search in pairs.");
   bind<mcplan::SolverBoxFDDP, crocoddyl::SolverBoxFDDP>(
