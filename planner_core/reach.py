@@ -24,7 +24,8 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from .errors import SpecError
 from .geometry import Polytope, chebyshev_ball
-from .robot import PLANNED_FRAMES, Robot
+from .robot import Robot
+from .robot.model import PLANNED_FRAMES
 
 #: Bump when the fit changes, so that old caches are rebuilt.
 FIT_VERSION = "1"

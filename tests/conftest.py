@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from planner_core.robot import ROBOT_PATH_ENV, Robot, load_robot
+from planner_core.robot import Robot, load_robot
+from planner_core.robot.model_files import ROBOT_PATH_ENV
 
 #: Robots whose model is not shipped with mcplan: the file each needs under the model search path.
 EXTERNAL_MODELS = {"valkyrie": "valkyrie/valkyrie.urdf", "ergocub": "ergoCub/ergoCub.urdf"}

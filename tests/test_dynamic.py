@@ -419,7 +419,7 @@ def test_bad_options_name_the_field():
 
 
 def test_robot_profile_weights_reach_the_options(tmp_path):
-    from planner_core.robot import robots_dir
+    from planner_core.robot.model_files import robots_dir
 
     text = (robots_dir() / "g1.toml").read_text().split("\n[dynamic_weights]")[0]   # any weights of the profile dropped
     path = tmp_path / "g1.toml"
@@ -440,7 +440,7 @@ def test_robot_profile_weights_reach_the_options(tmp_path):
 def test_robot_profile_options_reach_the_options(tmp_path):
     """`[dynamic_options]`: the robot's own defaults of DynamicOptions fields; bad names and values are
     SpecErrors naming the profile's field."""
-    from planner_core.robot import robots_dir
+    from planner_core.robot.model_files import robots_dir
 
     text = (robots_dir() / "g1.toml").read_text()
     path = tmp_path / "g1.toml"

@@ -12,7 +12,9 @@ import pinocchio as pin
 import pytest
 
 from planner_core.errors import SpecError
-from planner_core.robot import FEET, KNEE_OF, PLANNED_FRAMES, ROBOT_PATH_ENV, load_robot, robots_dir
+from planner_core.robot import load_robot
+from planner_core.robot.model import FEET, KNEE_OF, PLANNED_FRAMES
+from planner_core.robot.model_files import ROBOT_PATH_ENV, robots_dir
 from planner_core.scene import Start
 
 from conftest import ROBOT_NAMES

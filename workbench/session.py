@@ -22,7 +22,8 @@ import numpy as np
 from planner_core.errors import InfeasibleError, PlannerError, SpecError
 from planner_core.iris import IrisOptions, Region, grow_region
 from planner_core.kinematic import KinematicPlan, KinematicPlanner
-from planner_core.robot import Robot, load_robot, robots_dir
+from planner_core.robot import Robot, load_robot
+from planner_core.robot.model_files import robots_dir
 from planner_core.scene import Scene, environments_dir, load_scene
 from planner_core.sequence import MotionSequence, Segment, parse_sequence
 
