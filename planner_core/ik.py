@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _ik
-from .sequence import FEET, FRAMES
+from .frames import FEET, FRAMES
 
 IK_ITERATIONS = 15
 IK_DAMPING = 1e-3

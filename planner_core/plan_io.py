@@ -8,10 +8,12 @@ from types import MappingProxyType
 
 from .errors import SpecError
 from .files import atomic_write_text
+from .frames import FRAMES
 from .geometry import frozen_array
 from .iris import Region
 from .kinematic.result import BezierPiece, FrameTrajectory, KinematicPlan
-from .sequence import FRAMES, plan_targets, sequence_from_table, sequence_to_table
+from .kinematic.solvers import SolveStatus
+from .sequence import plan_targets, sequence_from_table, sequence_to_table
 
 VERSION = 1
 
@@ -35,7 +37,7 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
             "frame_regions": {f: list(ids) for f, ids in plan.frame_regions.items()},
             "timings_s": dict(plan.timings_s),
             "solvers": dict(plan.solvers),
-            "status": plan.status,
+            "status": plan.status.value,
         },
     }
     if dynamic is not None:
@@ -87,5 +89,14 @@ def kinematic_plan_from_dict(document: dict, path: str | Path, scene, robot) -> 
         planned=plan_targets(sequence, scene, robot), regions=regions,
         frame_regions=MappingProxyType({f: tuple(v) for f, v in kinematic.get("frame_regions", {}).items()}),
         trajectories=MappingProxyType(trajectories), timings_s=MappingProxyType(kinematic.get("timings_s", {})),
-        solvers=MappingProxyType(kinematic.get("solvers", {})), status=kinematic.get("status", "optimal"),
+        solvers=MappingProxyType(kinematic.get("solvers", {})), status=_status(kinematic, path),
     )
+
+
+def _status(kinematic: dict, path: str | Path) -> SolveStatus:
+    value = kinematic.get("status", SolveStatus.OPTIMAL.value)
+    try:
+        return SolveStatus(value)
+    except ValueError:
+        known = ", ".join(status.value for status in SolveStatus)
+        raise SpecError(path, "kinematic.status", f"unknown status {value!r} (known: {known})") from None

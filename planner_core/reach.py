@@ -23,9 +23,9 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from .errors import SpecError
+from .frames import FRAMES, REACH_FRAMES
 from .geometry import Polytope, chebyshev_ball
 from .robot import Robot
-from .robot.model import PLANNED_FRAMES
 
 #: Bump when the fit changes, so that old caches are rebuilt.
 FIT_VERSION = "1"
@@ -37,7 +37,6 @@ EXTRA_DIRECTIONS = 500
 #: Candidates whose exact cut volume is evaluated at each greedy step (the deepest cuts).
 CANDIDATES_PER_STEP = 40
 SWAP_ROUNDS = 1
-REACH_FRAMES = tuple(f for f in PLANNED_FRAMES if f != "T")
 
 
 @dataclass(frozen=True)
@@ -79,7 +78,7 @@ def reach_samples(robot: Robot, count: int, seed: int) -> dict[str, np.ndarray]:
     for `count` configurations uniform within the joint limits with the base at identity."""
     rng = np.random.default_rng(seed)
     data = robot.create_data()
-    positions = {frame: np.empty((count, 3)) for frame in PLANNED_FRAMES}
+    positions = {frame: np.empty((count, 3)) for frame in FRAMES}
     for i, q in enumerate(robot.random_configurations(count, rng)):
         for frame, xyz in robot.frame_positions(q, data).items():
             positions[frame][i] = xyz

@@ -16,15 +16,11 @@ from typing import Mapping
 import numpy as np
 
 from .errors import SpecError
+from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
 from .scene import Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
-FRAMES = ("T", "LF", "RF", "LK", "RK", "LH", "RH")
-FEET = ("LF", "RF")
-HANDS = ("LH", "RH")
-KNEE_OF = {"LF": "LK", "RF": "RK"}
-FOOT_OF = {"LK": "LF", "RK": "RF"}
 AUTO = "auto"
 #: A foot target must lie this close (m) to a contact surface.
 FOOT_ON_SURFACE_TOL = 0.02

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .checks import Check, Report
+from .frames import KNEE_OF
 from .geometry import Polytope
 
 SAMPLE_RATE_HZ = 1000.0
@@ -19,7 +20,6 @@ CONTAINMENT_TOL = 1e-5
 LINK_TOL = 1e-3
 TARGET_TOL = 1e-3
 STILL_TOL = 1e-3
-KNEE_OF = {"LF": "LK", "RF": "RK"}
 
 
 def de_casteljau(control_points: np.ndarray, s: np.ndarray) -> np.ndarray:

@@ -577,7 +577,7 @@ def test_stacked_frame_residual_matches_crocoddyl_frame_translations():
     import pinocchio as pin
 
     from planner_core.dynamic._frames import FrameTranslationsResidual
-    from planner_core.sequence import FRAMES
+    from planner_core.frames import FRAMES
 
     robot = load_robot("g1")
     model = robot.model
@@ -632,7 +632,8 @@ def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
     from planner_core.dynamic.problem import build_problem
     from planner_core.dynamic.region_boxes import frame_boxes
     from planner_core.kinematic import plan_kinematic
-    from planner_core.sequence import FRAMES, load_sequence
+    from planner_core.frames import FRAMES
+    from planner_core.sequence import load_sequence
 
     from test_kinematic import SEQUENCES
 

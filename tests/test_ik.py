@@ -35,7 +35,7 @@ def reference_step_loop(follower, q, references, contacts, bounds, iterations):
     """The Gauss-Newton steps of planner_core.ik written out in NumPy (stacked rows, LU solve): an
     independent computation for the compiled kernel."""
     from planner_core.ik import CONTACT_GAIN, FRAME_WEIGHTS, IK_DAMPING, IK_MAX_STEP, IK_POSTURE
-    from planner_core.sequence import FRAMES
+    from planner_core.frames import FRAMES
     import pinocchio as pin
 
     model, data, robot = follower.model, follower.model.createData(), follower.robot
@@ -71,7 +71,7 @@ def reference_step_loop(follower, q, references, contacts, bounds, iterations):
 def test_compiled_steps_match_a_numpy_reference():
     """follow() over 40 knots of the G1 crossing, with speed bounds, against the NumPy steps knot by
     knot from the same warm start (agreement to 1e-9 rad: rounding only)."""
-    from planner_core.sequence import FRAMES
+    from planner_core.frames import FRAMES
 
     scene, robot = load_scene("knee_knocker"), load_robot("g1")
     plan = plan_kinematic(scene, robot, load_sequence(SEQUENCE, scene, robot))

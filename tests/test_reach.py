@@ -10,7 +10,8 @@ from scipy.spatial import ConvexHull
 
 import planner_core.reach as reach
 from planner_core.geometry import Polytope
-from planner_core.reach import REACH_FRAMES, fit_polytope, reach_polytopes, reach_quality, reach_samples
+from planner_core.frames import REACH_FRAMES
+from planner_core.reach import fit_polytope, reach_polytopes, reach_quality, reach_samples
 from planner_core.robot import ReachOptions, load_robot
 from planner_core.robot.model_files import robots_dir
 

@@ -8,10 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner_core.dynamic.region_boxes import MAX_EXTENT, box_in_polytope, frame_boxes
+from planner_core.frames import FRAMES
 from planner_core.kinematic import plan_kinematic
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
-from planner_core.sequence import FRAMES, load_sequence
+from planner_core.sequence import load_sequence
 
 from test_kinematic import SEQUENCES
 

@@ -13,7 +13,7 @@ import pytest
 
 from planner_core.errors import SpecError
 from planner_core.robot import load_robot
-from planner_core.robot.model import FEET, KNEE_OF, PLANNED_FRAMES
+from planner_core.frames import FEET, FRAMES, KNEE_OF
 from planner_core.robot.model_files import ROBOT_PATH_ENV, robots_dir
 from planner_core.scene import Start
 
@@ -44,7 +44,7 @@ def test_every_robot_loads_with_consistent_limits(robots, name):
     assert np.all((robot.torque_limit > 0) & (robot.torque_limit < 2000))
     assert np.all((robot.velocity_limit > 0) & (robot.velocity_limit < 100))
     assert 20 < robot.mass < 200
-    assert set(robot.frames) == set(PLANNED_FRAMES) == set(robot.clearance)
+    assert set(robot.frames) == set(FRAMES) == set(robot.clearance)
     assert len(robot.collision_model.geometryObjects) > 0 and len(robot.visual_model.geometryObjects) > 0
     assert not robot.q0.flags.writeable
 
@@ -101,7 +101,7 @@ def test_standing_frames_follow_the_start(robots, name):
     start = Start(xy=np.array([1.0, 2.0]), yaw=-0.6)
     moved = robot.standing_frame_positions(start)
     rotation = pin.rpy.rpyToMatrix(0.0, 0.0, start.yaw)
-    for frame in PLANNED_FRAMES:
+    for frame in FRAMES:
         assert np.allclose(moved[frame], rotation @ at_origin[frame] + [*start.xy, 0.0], atol=1e-12)
 
 

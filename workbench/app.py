@@ -17,8 +17,9 @@ import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
-from planner_core.sequence import FRAMES, MotionSequence
+from planner_core.sequence import MotionSequence
 
 from . import export
 from .editor import Editor, guarded
@@ -82,7 +83,7 @@ class Workbench:
             self.play_button.on_click(lambda _: self.on_play())
             self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
             self.source.on_update(lambda _: self.on_time())
-            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none"] + [f for f in FRAMES if f != "T"], initial_value="none")
+            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none", *REACH_FRAMES], initial_value="none")
             self.reach_dropdown.on_update(lambda _: self.on_reach())
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}

@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planner_core.errors import PlannerError
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES, parse_sequence
+from planner_core.frames import FOOT_OF, FRAMES
+from planner_core.sequence import AUTO, parse_sequence
 
 from . import seqfile
 from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path

@@ -14,11 +14,12 @@ import numpy as np
 import pinocchio as pin
 import viser
 
+from planner_core.frames import FRAMES
 from planner_core.geometry import quat_wxyz_from_xyzw
 from planner_core.kinematic import KinematicPlan
 from planner_core.robot import Robot
 from planner_core.scene import Scene
-from planner_core.sequence import FRAMES, MotionSequence
+from planner_core.sequence import MotionSequence
 
 from .colors import ERROR_COLOR, FRAME_COLORS, OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
 

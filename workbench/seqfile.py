@@ -15,9 +15,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from planner_core.geometry import frozen_array
 from planner_core.files import atomic_write_text
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES, MotionSequence, SeedSpec, Segment, sequence_to_table
+from planner_core.frames import FOOT_OF
+from planner_core.geometry import frozen_array
+from planner_core.sequence import AUTO, MotionSequence, SeedSpec, Segment, sequence_to_table
 
 ROLES = ("fixed", "motion", "free")
 

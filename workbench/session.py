@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from planner_core.errors import InfeasibleError, PlannerError, SpecError
+from planner_core.frames import FRAMES
 from planner_core.iris import IrisOptions, Region, grow_region
 from planner_core.kinematic import KinematicPlan, KinematicPlanner
 from planner_core.robot import Robot, load_robot
@@ -85,7 +86,7 @@ class PlanResult:
         if isinstance(self.error, SpecError):
             # SpecError fields name the frame last: "segments[1].motion.LH" or "LH"
             head = self.error.field.rsplit(".", 1)[-1]
-            return {head} if head in ("T", "LF", "RF", "LK", "RK", "LH", "RH") else set()
+            return {head} if head in FRAMES else set()
         return set()
 
     def violation_segments(self) -> set[int]:

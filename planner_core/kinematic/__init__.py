@@ -16,20 +16,23 @@ import time
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+import cvxpy as cp
 import numpy as np
 
 from ..errors import SpecError
+from ..frames import FRAMES
 from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
-from ..sequence import FRAMES, MotionSequence, PlannedSequence, plan_targets
+from ..sequence import MotionSequence, PlannedSequence, plan_targets
 from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
-from .families import explain_infeasibility, solve_problem
+from .families import explain_infeasibility
 from .layout import Layout, build_layout, frame_legs
 from .polygonal import PolygonalOptions, PolygonalProblem, build_polygonal
 from .regions import FrameRegions
 from .result import BezierPiece, FrameTrajectory, KinematicPlan
+from .solvers import KEPT, SolveStatus, solve_problem
 from .timing import distribute_time
 
 __all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "plan_kinematic"]
@@ -80,11 +83,12 @@ class KinematicPlanner:
         if self._compiled is not None and self._compiled[0] == key:
             _, bezier, warm = self._compiled
             bezier.set_known(planned)
-            solvers["polygonal"] = "kept (same layout)"
-            solvers["bezier"], warm = resolve(bezier.problem, warm)
-            if warm is not None:
-                self._compiled = (key, bezier, warm)
-        if solvers.get("bezier") != "CLARABEL":
+            solvers["polygonal"] = KEPT
+            resolved = resolve(bezier.problem, warm)
+            if resolved.status is SolveStatus.OPTIMAL:
+                solvers["bezier"] = cp.CLARABEL
+                self._compiled = (key, bezier, resolved.warm)
+        if "bezier" not in solvers:
             # first plan of this layout, or the warm re-solve with the kept time distribution did
             # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
             polygonal_started = time.perf_counter()
@@ -110,19 +114,20 @@ class KinematicPlanner:
 
     def solve_cold(self, bezier: BezierProblem, layout: Layout) -> tuple[str, WarmStart]:
         """Solve a freshly built OCP (15) on all its rows; the near-active ones seed later re-solves."""
-        solver, warm = solve_full(bezier.problem)
-        if solver == "infeasible":
+        outcome = solve_full(bezier.problem)
+        if outcome.status is SolveStatus.INFEASIBLE:
             raise explain_infeasibility("Bézier OCP (15)", bezier.families, bezier.hard, len(layout.points_per_segment))
-        if solver != "CLARABEL":  # numerical trouble: the solver chain with its SCS fallback
+        if outcome.status is SolveStatus.FAILED:  # numerical trouble: the solver chain with its SCS fallback
             solver = self.solve(bezier.problem, "Bézier OCP (15)", bezier.families, bezier.hard, layout)
             return solver, WarmStart(np.arange(0))  # no working set known: re-solves add rows as needed
-        return solver, warm
+        return cp.CLARABEL, outcome.warm
 
     def solve(self, problem, stage: str, families, hard, layout: Layout) -> str:
-        solver = solve_problem(problem, stage)
-        if solver == "infeasible":
+        """Solve `problem` (stage `stage`) with the solver chain; the name of the solver that solved it."""
+        outcome = solve_problem(problem, stage)
+        if outcome.status is SolveStatus.INFEASIBLE:
             raise explain_infeasibility(stage, families, hard, len(layout.points_per_segment))
-        return solver
+        return outcome.solver
 
     def grow_regions(self, planned: PlannedSequence) -> dict[str, FrameRegions]:
         """Regions of each frame from its default seeds (start, targets) and the extra seeds."""

@@ -19,14 +19,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .families import CLARABEL_SETTINGS
 from .presolve import Reduction, reduce_equalities
+from .solvers import CLARABEL_SETTINGS, SolveStatus
 
 #: A linear row whose slack (in its own units, m for every family here) is below this joins the
 #: working set of the next solve.
@@ -57,28 +58,35 @@ class WarmStart:
     reduced: ReducedData | None = field(default=None, repr=False)
 
 
-def solve_full(problem: cp.Problem) -> tuple[str, WarmStart | None]:
+class ActiveSetOutcome(NamedTuple):
+    """How a Clarabel solve on a working set ended; `warm` (for the next re-solve) when OPTIMAL."""
+
+    status: SolveStatus
+    warm: WarmStart | None = None
+
+
+def solve_full(problem: cp.Problem) -> ActiveSetOutcome:
     """Solve `problem` with Clarabel on all its rows, as a cold start of later re-solves.
 
-    Returns ("CLARABEL", warm start) with the variables' values set, ("infeasible", None) or
-    ("failed", None) when Clarabel does not reach an optimal status.
+    OPTIMAL comes with the warm start and the variables' values set; INFEASIBLE is certified; FAILED
+    means Clarabel did not reach an optimal status.
     """
     data, chain, inverse = problem.get_problem_data(cp.CLARABEL, solver_opts=dict(CLARABEL_SETTINGS))
     A, b, q, P, dims = standard_form(data)
     solution = run_clarabel(sp.triu(P).tocsc(), q, A.tocsc(), b, dims, dims.nonneg)
     status = outcome(solution)
-    if status != "CLARABEL":
-        return status, None
+    if status is not SolveStatus.OPTIMAL:
+        return ActiveSetOutcome(status)
     x = np.asarray(solution.x)
     slack = unpack(problem, chain, inverse, x, A, b, q, P, solution)
-    return status, WarmStart(near_active(slack, dims))
+    return ActiveSetOutcome(status, WarmStart(near_active(slack, dims)))
 
 
-def resolve(problem: cp.Problem, warm: WarmStart) -> tuple[str, WarmStart | None]:
+def resolve(problem: cp.Problem, warm: WarmStart) -> ActiveSetOutcome:
     """Re-solve `problem` after its Parameters changed, from the working set of `warm`.
 
-    Same return values as `solve_full`; "infeasible" is proven (a relaxation was infeasible),
-    "failed" means: solve it in full instead.
+    As `solve_full`; INFEASIBLE is proven (a relaxation was infeasible), FAILED means: solve it in
+    full instead.
     """
     data, chain, inverse = problem.get_problem_data(cp.CLARABEL, solver_opts=dict(CLARABEL_SETTINGS))
     A, b, q, P, dims = standard_form(data)
@@ -99,15 +107,15 @@ def resolve(problem: cp.Problem, warm: WarmStart) -> tuple[str, WarmStart | None
         solution = run_clarabel(P_reduced, q_reduced, A_kept, np.concatenate([b_eq_reduced, b_in_reduced[kept]]),
                                 reduced_dims, len(rows))
         status = outcome(solution)
-        if status != "CLARABEL":
-            return status, None
+        if status is not SolveStatus.OPTIMAL:
+            return ActiveSetOutcome(status)
         x = reduction.M @ np.asarray(solution.x) + offset
         slack = b - A @ x
         if slack[zero:zero + nonneg].min(initial=0.0) >= -ROW_TOLERANCE:
             unpack(problem, chain, inverse, x, A, b, q, P, solution)
-            return status, WarmStart(near_active(slack, dims), reduced)
+            return ActiveSetOutcome(status, WarmStart(near_active(slack, dims), reduced))
         rows = np.union1d(rows, near_active(slack, dims))
-    return "failed", None
+    return ActiveSetOutcome(SolveStatus.FAILED)
 
 
 def reduced_data(warm: WarmStart, A: sp.csr_matrix, P: sp.csr_matrix, zero: int) -> ReducedData:
@@ -138,11 +146,12 @@ def near_active(slack: np.ndarray, dims) -> np.ndarray:
     return np.flatnonzero(slack[dims.zero:dims.zero + dims.nonneg] < WORKING_MARGIN)
 
 
-def outcome(solution) -> str:
+def outcome(solution) -> SolveStatus:
+    """The SolveStatus of a Clarabel solution."""
     status = str(solution.status)
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
-        return "infeasible"
-    return "CLARABEL" if status == "Solved" else "failed"
+        return SolveStatus.INFEASIBLE
+    return SolveStatus.OPTIMAL if status == "Solved" else SolveStatus.FAILED
 
 
 def unpack(problem, chain, inverse, x, A, b, q, P, solution) -> np.ndarray:

@@ -32,9 +32,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..bezier import difference_matrix, gram_matrix, restriction_matrix
+from ..frames import FOOT_OF, FRAMES
 from ..geometry import Polytope
 from ..iris import Region
-from ..sequence import FOOT_OF, FRAMES, PlannedSequence
+from ..sequence import PlannedSequence
 from .families import Families
 from .timing import PieceSpec
 

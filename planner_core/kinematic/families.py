@@ -16,7 +16,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InfeasibleError, SolverError, Violation
+from ..errors import InfeasibleError, Violation
+from .solvers import SolveStatus, solve_problem
 
 #: What each family's slack means, for messages.
 FAMILY_TEXT = {
@@ -76,39 +77,6 @@ class Families:
         return constraints, slacks
 
 
-SOLVERS = ("CLARABEL", "SCS")
-#: Gap 1e-6 and feasibility 1e-7: constraint residuals stay far below verify's 1e-5 m tolerance,
-#: and Clarabel needs two fewer iterations than at its 1e-8 defaults. Iterative refinement of the
-#: KKT solves is off: same objective to 1e-8 on the shipped sequences, ~25 % less time per solve
-#: (a solve that fails without it falls back to SCS, recorded in the plan).
-CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "iterative_refinement_enable": False}
-ACCEPTED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
-def solve_problem(problem: cp.Problem, stage: str) -> str:
-    """Solve with Clarabel, falling back to SCS only when Clarabel fails numerically.
-
-    Returns the solver that produced the accepted solution; raises SolverError when neither gives
-    an optimal status, and returns "infeasible" when Clarabel certifies infeasibility.
-    """
-    status = None
-    for solver in SOLVERS:
-        try:
-            if solver == "SCS":
-                problem.solve(solver=solver, eps_abs=1e-6, eps_rel=1e-6, max_iters=20000)
-            else:
-                problem.solve(solver=solver, **CLARABEL_SETTINGS)
-        except cp.error.SolverError:
-            status = f"{solver} crashed"
-            continue
-        status = problem.status
-        if status == cp.OPTIMAL or (status == cp.OPTIMAL_INACCURATE and solver == "SCS"):
-            return solver
-        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED):
-            return "infeasible"
-    raise SolverError(stage, "/".join(SOLVERS), str(status))
-
-
 def explain_infeasibility(
     stage: str, families: Families, hard: list[cp.Constraint], segment_count: int, limit: int = 5
 ) -> InfeasibleError:
@@ -117,8 +85,7 @@ def explain_infeasibility(
     constraints, slacks = families.elastic(segment_count)
     total = cp.sum([cp.sum(slack) for _, slack in slacks])
     problem = cp.Problem(cp.Minimize(total), constraints + hard)
-    solver = solve_problem(problem, f"{stage} (elastic)")
-    if solver == "infeasible":
+    if solve_problem(problem, f"{stage} (elastic)").status is SolveStatus.INFEASIBLE:
         return InfeasibleError(stage, detail="even with every region, reach, link and approach constraint relaxed "
                                "(the fixed targets or continuity conditions contradict each other)")
     found = []

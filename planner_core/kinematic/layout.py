@@ -19,7 +19,8 @@ from typing import Mapping
 
 import numpy as np
 
-from ..sequence import FRAMES, PlannedSequence
+from ..frames import FRAMES
+from ..sequence import PlannedSequence
 from .regions import FrameRegions, connect
 
 

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from ..frames import FOOT_OF, FRAMES
 from ..geometry import Polytope
 from ..iris import Region
-from ..sequence import FOOT_OF, FRAMES
 from .families import Families
 from .layout import Layout
 

@@ -10,6 +10,7 @@ import numpy as np
 from ..bezier import evaluate
 from ..iris import Region
 from ..sequence import MotionSequence, PlannedSequence
+from .solvers import SolveStatus
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +72,8 @@ class KinematicPlan:
     ("iris", "polygonal", "bezier", "total") and, of the OCP stages, the part spent inside the
     solver ("polygonal_solver", "bezier_solver"; the rest is building and canonicalising); a warm
     re-plan has polygonal 0 and no polygonal_solver. `solvers` says which solver produced each OCP
-    ("CLARABEL", or "SCS" when the fallback was needed; "kept (same layout)" for a reused OCP (7)).
+    ("CLARABEL", or "SCS" when the fallback was needed; solvers.KEPT for a reused OCP (7)). A plan
+    exists only when every OCP was solved: `status` is OPTIMAL.
     """
 
     robot: str
@@ -83,7 +85,7 @@ class KinematicPlan:
     trajectories: Mapping[str, FrameTrajectory]
     timings_s: Mapping[str, float]
     solvers: Mapping[str, str]
-    status: str = "optimal"
+    status: SolveStatus = SolveStatus.OPTIMAL
 
     @property
     def duration(self) -> float:

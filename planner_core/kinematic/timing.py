@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sequence import FRAMES, MotionSequence
+from ..frames import FRAMES
+from ..sequence import MotionSequence
 from .layout import Layout
 
 

@@ -1,7 +1,6 @@
 """Robots: a profile (`robots/<name>.toml`, fields in docs/formats.md) loaded into a `Robot`.
 
-  model.py        Robot (Pinocchio model, coal geometry, planned frames, standing pose, limits) and
-                  the planned frames' names
+  model.py        Robot (Pinocchio model, coal geometry, planned frames, standing pose, limits)
   profile.py      load_robot: reads and checks a profile, builds the Robot
   model_files.py  where profiles and model files are found; loading the model a profile names
   joints.py       joints by name or pattern: standing values, locked joints, limit overrides

@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..spec import Fields
-from .model import FEET, KNEE_OF, PLANNED_FRAMES, frame_positions, random_configurations
+from ..frames import FEET, FRAMES, KNEE_OF
+from .model import frame_positions, random_configurations
 
 #: Knee–foot distance spread (m) over random configurations above which the frame choice is rejected.
 CONSTANT_LENGTH_TOLERANCE = 1e-9
@@ -42,8 +43,8 @@ def frame_id(fields: Fields, key: str, name: str, model: pin.Model) -> int:
 
 def read_frames(fields: Fields, model: pin.Model) -> dict[str, str]:
     """`[frames]`: planned frame → model frame name, for every planned frame."""
-    fields.reject_unknown(set(PLANNED_FRAMES))
-    frames = {planned: fields.string(planned) for planned in PLANNED_FRAMES}
+    fields.reject_unknown(set(FRAMES))
+    frames = {planned: fields.string(planned) for planned in FRAMES}
     for planned, name in frames.items():
         frame_id(fields, planned, name, model)
     return frames

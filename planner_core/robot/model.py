@@ -1,4 +1,4 @@
-"""The loaded robot (`Robot`) and the names of its planned frames.
+"""The loaded robot (`Robot`).
 
 World frame: metres, z up, x the walking direction. Configurations use Pinocchio's layout (free-flyer
 first, quaternion xyzw).
@@ -18,13 +18,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import SpecError
+from ..frames import FEET
 from ..geometry import frozen_array
 from ..scene import Start
-
-#: Planned frames: torso, feet (ankle joint origins), knees (knee joint origins), hands (palms).
-PLANNED_FRAMES = ("T", "LF", "RF", "LK", "RK", "LH", "RH")
-FEET = ("LF", "RF")
-KNEE_OF = MappingProxyType({"LF": "LK", "RF": "RK"})
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,12 @@ from types import MappingProxyType
 from typing import Mapping
 
 from ..errors import SpecError
+from ..frames import FRAMES
 from ..geometry import frozen_array
 from ..spec import Fields, read_toml
 from .frame_map import add_extra_frames, knee_foot_lengths, read_frames
 from .joints import apply_limit_overrides, joint_selection, lock_joints, read_joint_values
-from .model import PLANNED_FRAMES, ReachOptions, Robot
+from .model import ReachOptions, Robot
 from .model_files import SearchPath, load_model, resolve_profile
 from .soles import standing_pose
 
@@ -108,9 +109,9 @@ def source_digest(profile: Mapping, model_files: tuple[Path, ...]) -> str:
 
 
 def _read_clearance(fields: Fields) -> dict[str, float]:
-    fields.reject_unknown(set(PLANNED_FRAMES))
+    fields.reject_unknown(set(FRAMES))
     clearance = {}
-    for frame in PLANNED_FRAMES:
+    for frame in FRAMES:
         value = fields.number(frame, positive=True)
         if not CLEARANCE_RANGE[0] < value < CLEARANCE_RANGE[1]:
             raise fields.error(frame, f"clearance radius {value} m is outside {CLEARANCE_RANGE} m (a unit mistake?)")

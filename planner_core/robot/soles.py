@@ -10,8 +10,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..spec import Fields
+from ..frames import FEET
 from .joints import joint_configuration
-from .model import FEET
 
 #: Geometry points within this height (m) of a foot's lowest point form its sole patch.
 SOLE_PATCH_TOLERANCE = 2e-3
