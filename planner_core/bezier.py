@@ -47,14 +47,6 @@ def gram_matrix(degree: int) -> np.ndarray:
     return G
 
 
-def squared_derivative_cost(degree: int, order: int, duration: float) -> np.ndarray:
-    """Q (n+1 × n+1) with ∫_{t0}^{t1} ||x^(order)(t)||² dt = Σ_axes P[:, a]^T Q P[:, a]."""
-    if order > degree:
-        return np.zeros((degree + 1, degree + 1))
-    D = difference_matrix(degree, order)
-    return D.T @ gram_matrix(degree - order) @ D / duration ** (2 * order - 1)
-
-
 def restriction_matrix(degree: int, s0: float, s1: float) -> np.ndarray:
     """R (n+1 × n+1): control points of the same curve restricted to [s0, s1] ⊂ [0, 1], re-parametrised.
 

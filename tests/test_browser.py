@@ -5,7 +5,6 @@ render, edits a target in the GUI, waits for the new plan's status, starts and c
 
 from __future__ import annotations
 
-import shutil
 import os
 import socket
 import time
@@ -72,7 +71,6 @@ def test_browser_session(served, tmp_path):
             page.wait_for_selector("canvas", timeout=30_000)
             page.get_by_text("plan ok").first.wait_for(timeout=30_000)
             wait_until(lambda: len(wb.server.get_clients()) >= 1, 10.0, "the browser to connect")
-            t0 = time.perf_counter()
             page.wait_for_timeout(3000)   # software WebGL: let the robot meshes arrive and render
 
             # edit the torso's first target: the x field of "Target (m)" in the expanded "Frame T" folder
@@ -95,7 +93,6 @@ def test_browser_session(served, tmp_path):
             page.get_by_role("button", name="Run dynamics").click()
             page.get_by_text("dynamic job: iteration").first.wait_for(timeout=60_000)
             assert wb.job is not None and wb.job.running
-            clicked = time.perf_counter()
             page.get_by_role("button", name="Cancel", exact=True).click()
             wait_until(lambda: wb.job.state.status == "cancelled", 5.0, f"cancel ({wb.job_status.content})")
             # from the click reaching the server to the job's end: within 1 s

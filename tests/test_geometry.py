@@ -27,11 +27,6 @@ def random_cloud(seed: int, n: int = 25) -> np.ndarray:
     return (rng.normal(size=(n, 3)) * scale) @ rotation.T + rng.uniform(-2.0, 2.0, size=3)
 
 
-def sorted_rows(points: np.ndarray) -> np.ndarray:
-    points = np.asarray(points)
-    return points[np.lexsort(points.T[::-1])]
-
-
 def assert_same_point_sets(P: np.ndarray, Q: np.ndarray, tol: float) -> None:
     """P and Q hold the same points (any order): each point of one is within tol of one of the other."""
     assert P.shape == Q.shape, (P.shape, Q.shape)

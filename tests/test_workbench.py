@@ -70,7 +70,7 @@ def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
     path.write_text("robot = 'g1'\n")
     sequence = parse_sequence(KNEE_KNOCKER)
 
-    def broken_replace(src, dst):
+    def broken_replace(*_):
         raise OSError("disk full")
 
     monkeypatch.setattr(seqfile.os, "replace", broken_replace)
@@ -227,10 +227,6 @@ def test_plan_json_download(workbench):
 
 # ----------------------------------------------------------------------------------------------
 # Dynamic job (spawned worker process, test doubles)
-
-
-def request_for(wb, kinematic=False) -> JobRequest:
-    return JobRequest(sequence_toml=seqfile.sequence_to_toml(wb.session.sequence), kinematic=kinematic)
 
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):

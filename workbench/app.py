@@ -56,10 +56,8 @@ class Workbench:
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
-        self.job_state: JobState | None = None
         self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
         self.dynamic: dict | None = None
-        self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -233,7 +231,6 @@ class Workbench:
                 robot_path=self.session.robot_path,
                 options=options.to_dict(),
             )
-            self.dynamic_generation = self.session.generation
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -252,7 +249,6 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        self.job_state = state
         if state.status in ("starting", "running"):
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"

@@ -50,14 +50,6 @@ def resolve_target(target: str) -> Callable:
     return getattr(importlib.import_module(module), name)
 
 
-def dynamic_available(target: str = DEFAULT_TARGET) -> bool:
-    try:
-        resolve_target(target)
-        return True
-    except (ImportError, AttributeError):
-        return False
-
-
 def _array(value) -> list:
     return np.asarray(value, dtype=float).tolist()
 

@@ -5,7 +5,6 @@ nothing. Every batch of updates runs inside `server.atomic()`.
 
 from __future__ import annotations
 
-import math
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,7 +150,6 @@ class SceneView:
 
     server: viser.ViserServer
     region_visible: dict[str, bool] = field(default_factory=lambda: {f: f in DEFAULT_VISIBLE_REGIONS for f in FRAMES})
-    reach_frame: str | None = None
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
     region_handles: dict[str, list] = field(default_factory=dict)
@@ -299,7 +297,6 @@ class SceneView:
             if self.reach_handle is not None:
                 self.reach_handle.remove()
                 self.reach_handle = None
-            self.reach_frame = frame
             if frame is None or polytopes is None or frame not in polytopes:
                 return
             vertices, faces = polytopes[frame].faces()

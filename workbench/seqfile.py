@@ -20,8 +20,6 @@ from planner_core.frames import FOOT_OF
 from planner_core.geometry import frozen_array
 from planner_core.sequence import AUTO, MotionSequence, SeedSpec, Segment, sequence_to_table
 
-ROLES = ("fixed", "motion", "free")
-
 
 # ----------------------------------------------------------------------------------------------
 # Writing

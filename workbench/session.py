@@ -12,7 +12,7 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Callable
@@ -73,8 +73,6 @@ class PlanResult:
     plan: KinematicPlan | None
     error: PlannerError | None
     message: str
-    submitted_at: float   # perf_counter of the edit that produced this sequence
-    finished_at: float
 
     @property
     def ok(self) -> bool:
@@ -133,12 +131,10 @@ class Session:
         self.input_listeners: list[Callable[[], None]] = []   # robot / scene replaced
         self._lock = threading.RLock()
         self._wake = threading.Condition(self._lock)
-        self._submitted_at = time.perf_counter()
         self._last_edit = 0.0
         self._planned_generation = -1
         self._published = -1
         self._stop = False
-        self._busy = False
         self._seed_cache: dict[tuple, SeedPreview] = {}
         self._thread = threading.Thread(target=self._loop, name="mcplan-replan", daemon=True)
         self._thread.start()
@@ -172,12 +168,9 @@ class Session:
         with self._wake:
             self.sequence = sequence
             self.generation += 1
-            self._submitted_at = self._last_edit = time.perf_counter()
+            self._last_edit = time.perf_counter()
             self._wake.notify_all()
             return self.generation
-
-    def replan(self) -> int:
-        return self.edit(self.sequence)
 
     def load_inputs(self, sequence: MotionSequence) -> None:
         """Switch to a sequence whose robot or environment may differ (reloads what changed)."""
@@ -210,10 +203,6 @@ class Session:
                 self._wake.wait(remaining)
             return self.result
 
-    @property
-    def busy(self) -> bool:
-        return self._busy
-
     # -- the worker ---------------------------------------------------------------------------
     def _loop(self) -> None:
         while True:
@@ -227,15 +216,11 @@ class Session:
                     self._wake.wait(self.debounce_s)
                 if self._stop:
                     return
-                generation, sequence, submitted = self.generation, self.sequence, self._submitted_at
+                generation, sequence = self.generation, self.sequence
                 planner, scene = self.planner, self.scene
                 self._planned_generation = generation
-                self._busy = True
-            try:
-                self._preview_seeds(sequence, scene)
-                result = self._plan(planner, generation, sequence, submitted)
-            finally:
-                self._busy = False
+            self._preview_seeds(sequence, scene)
+            result = self._plan(planner, generation, sequence)
             with self._wake:
                 if generation < self.generation:
                     continue  # a newer edit arrived while planning: it wins
@@ -249,7 +234,7 @@ class Session:
                 self._published = max(self._published, generation)
                 self._wake.notify_all()
 
-    def _plan(self, planner: KinematicPlanner, generation: int, sequence: MotionSequence, submitted: float) -> PlanResult:
+    def _plan(self, planner: KinematicPlanner, generation: int, sequence: MotionSequence) -> PlanResult:
         plan = error = None
         try:
             plan = planner.plan(sequence)
@@ -261,7 +246,7 @@ class Session:
             error = PlannerError(f"{type(caught).__name__}: {caught}")
             message = f"internal error: {type(caught).__name__}: {caught}"
             traceback.print_exc()
-        return PlanResult(generation, sequence, plan, error, message, submitted, time.perf_counter())
+        return PlanResult(generation, sequence, plan, error, message)
 
     def _preview_seeds(self, sequence: MotionSequence, scene: Scene) -> None:
         previews = {}

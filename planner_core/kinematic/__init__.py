@@ -29,7 +29,7 @@ from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
 from .families import explain_infeasibility
 from .layout import Layout, build_layout, frame_legs
-from .polygonal import PolygonalOptions, PolygonalProblem, build_polygonal
+from .polygonal import PolygonalOptions, build_polygonal
 from .regions import FrameRegions
 from .result import BezierPiece, FrameTrajectory, KinematicPlan
 from .solvers import KEPT, SolveStatus, solve_problem

@@ -59,9 +59,6 @@ class Layout:
     def points(self) -> int:
         return int(sum(self.points_per_segment)) + 1
 
-    def segment_of_edge(self, edge: int) -> int:
-        return int(np.searchsorted(np.cumsum(self.points_per_segment), edge, side="left"))
-
 
 def known_positions(planned: PlannedSequence, frame: str) -> list[np.ndarray | None]:
     """Position of `frame` at every segment boundary when the sequence fixes it, else None."""

@@ -59,9 +59,6 @@ class FrameTrajectory:
     def velocity(self, t) -> np.ndarray:
         return self.derivative(t, 1)
 
-    def acceleration(self, t) -> np.ndarray:
-        return self.derivative(t, 2)
-
 
 @dataclass(frozen=True, eq=False)
 class KinematicPlan:

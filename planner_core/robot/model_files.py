@@ -16,8 +16,6 @@ from ..spec import Fields
 
 #: Colon-separated folders searched for the URDF a profile names (after an explicit search_path).
 ROBOT_PATH_ENV = "MCPLAN_ROBOT_PATH"
-#: The robot used when none is named (its model ships with example-robot-data).
-DEFAULT_ROBOT = "g1"
 ERD_PREFIX = "example-robot-data:"
 
 SearchPath = str | Path | Sequence[str | Path] | None
