@@ -19,7 +19,7 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.sequence import parse_sequence  # noqa: E402
-from workbench import seqfile  # noqa: E402
+from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
 from workbench.plots import force_series  # noqa: E402
@@ -223,6 +223,16 @@ def test_plan_json_download(workbench):
     assert name.endswith(".plan.json") and data["version"] == 1
     assert set(data["kinematic"]["frames"]) == set(wb.session.result.plan.trajectories)
     assert tomllib.loads(seqfile.sequence_to_toml(wb.session.sequence))["segments"] == data["sequence"]["segments"]
+
+
+def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monkeypatch):
+    """The workbench's own guarded callbacks (not only the editor's) show their errors."""
+    def full_disk(*_):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(app.export, "plan_json", full_disk)
+    press(workbench.json_button)
+    assert "on_download_json" in workbench.status_text and "no space left" in workbench.status_text
 
 
 # ----------------------------------------------------------------------------------------------

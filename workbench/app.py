@@ -21,16 +21,16 @@ from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
 from planner_core.sequence import MotionSequence
 
-from . import export
-from .editor import Editor, guarded
-from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
-from .cli import DEFAULT_HOST, DEFAULT_PORT
-from .plots import Plots
 from planner_core.ik import FrameFollower, guide_configuration
 
+from . import export
+from .editor import Editor
+from .guard import guarded
+from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
-from .session import PlanResult, Session, packaged_sequences
+from .session import PlanResult, Session
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
@@ -314,25 +314,3 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
     return Workbench(server, session, dynamic_target=dynamic_target)
-
-
-def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
-          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
-          dynamic_target: str = DEFAULT_TARGET) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default)."""
-    if sequence is None and env is not None and robot is None:
-        matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
-        sequence = matching[0] if matching else None
-    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    server = viser.ViserServer(host=host, port=port)
-    workbench = build_app(server, session, dynamic_target)
-    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()

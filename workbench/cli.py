@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from planner_core.errors import PlannerError
 
@@ -45,10 +46,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    from .app import serve
-
     serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path)
     return 0
+
+
+def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
+          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None) -> None:
+    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
+    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`."""
+    import viser
+
+    from .app import build_app
+    from .session import Session
+
+    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
+    server = viser.ViserServer(host=host, port=port)
+    workbench = build_app(server, session)
+    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        workbench.close()
+        server.stop()
 
 
 def load_inputs(sequence_path: str, robot_path: str | None):

@@ -4,57 +4,49 @@ robot / environment / sequence pickers with open and save.
 Every callback only builds an edited copy of the frozen MotionSequence (workbench.seqfile) and hands
 it to the session, which re-plans in its worker. Callbacks never raise into viser's thread pool:
 `guarded` shows the error in the status line. When the editor writes handle values itself (syncing
-the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
+the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates. The editor
+knows the workbench only through `EditorHost`.
 """
 
 from __future__ import annotations
 
-import functools
 import threading
-import traceback
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
+import viser
 
-from planner_core.errors import PlannerError
 from planner_core.frames import FOOT_OF, FRAMES
-from planner_core.sequence import AUTO, parse_sequence
+from planner_core.sequence import AUTO, MotionSequence, parse_sequence
 
 from . import seqfile
-from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
-
-if TYPE_CHECKING:
-    from .app import Workbench
+from .guard import guarded
+from .session import Session, packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
 
 GIZMO_SCALE = 0.12
-
-
-def guarded(method):
-    """Run a GUI callback; ignore it while the editor syncs; show any exception in the status."""
-
-    @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
-        if self.syncing:
-            return None
-        try:
-            return method(self, *args, **kwargs)
-        except (PlannerError, ValueError, OSError) as error:
-            self.wb.set_status(f"**{method.__name__}:** {error}", error=True)
-        except Exception as error:  # a bug: show it, keep the server alive
-            traceback.print_exc()
-            self.wb.set_status(f"**internal error in {method.__name__}:** {type(error).__name__}: {error}", error=True)
-        return None
-
-    return wrapper
 
 
 def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
 
 
+class EditorHost(Protocol):
+    """What the editor needs from the workbench that holds it."""
+
+    server: viser.ViserServer
+    session: Session
+    time: float   # the time slider's value (s)
+
+    def set_status(self, text: str, error: bool = False) -> None: ...
+
+    def switch_inputs(self, sequence: MotionSequence) -> None: ...
+
+
 class Editor:
-    def __init__(self, wb: "Workbench", tabs):
+    """The Sequence, Seeds and Files tabs."""
+
+    def __init__(self, wb: EditorHost, tabs):
         self.wb = wb
         self.server = wb.server
         self.syncing = 0
@@ -120,8 +112,11 @@ class Editor:
 
     # -- helpers ------------------------------------------------------------------------------
     @property
-    def session(self):
+    def session(self) -> Session:
         return self.wb.session
+
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.wb.set_status(text, error)
 
     def _edit(self, sequence) -> int:
         generation = self.session.edit(sequence)
@@ -395,11 +390,11 @@ class Editor:
             finally:
                 self.syncing -= 1
         self.wb.switch_inputs(sequence)
-        self.wb.set_status(f"opened {path}")
+        self.set_status(f"opened {path}")
 
     @guarded
     def on_save(self) -> Path:
         path = Path(self.path.value).expanduser()
         saved = seqfile.save_sequence(self.session.sequence, path)
-        self.wb.set_status(f"saved {saved}")
+        self.set_status(f"saved {saved}")
         return saved

@@ -143,9 +143,13 @@ class Session:
     @classmethod
     def open(cls, sequence: str | Path | None = None, robot: str | None = None, env: str | None = None,
              robot_path=None, **kwargs) -> "Session":
-        """Load a sequence (name or path), or start a standing sequence for robot/env."""
+        """Load a sequence (name or path), or start a standing sequence for robot/env; `env` alone
+        opens the first packaged sequence in that environment, if there is one."""
         if sequence is None and robot is None and env is None:
             sequence = DEFAULT_SEQUENCE
+        elif sequence is None and robot is None:
+            sequence = next((name for name, path in packaged_sequences().items()
+                             if parse_sequence(path).environment == env), None)
         if sequence is not None:
             seq = parse_sequence(resolve_sequence_path(sequence))
             if robot is not None or env is not None:
