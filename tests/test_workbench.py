@@ -19,7 +19,7 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.sequence import parse_sequence  # noqa: E402
-from workbench import seqfile  # noqa: E402
+from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
 from workbench.plots import force_series  # noqa: E402
@@ -70,7 +70,7 @@ def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
     path.write_text("robot = 'g1'\n")
     sequence = parse_sequence(KNEE_KNOCKER)
 
-    def broken_replace(src, dst):
+    def broken_replace(*_):
         raise OSError("disk full")
 
     monkeypatch.setattr(seqfile.os, "replace", broken_replace)
@@ -225,12 +225,18 @@ def test_plan_json_download(workbench):
     assert tomllib.loads(seqfile.sequence_to_toml(wb.session.sequence))["segments"] == data["sequence"]["segments"]
 
 
+def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monkeypatch):
+    """The workbench's own guarded callbacks (not only the editor's) show their errors."""
+    def full_disk(*_):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(app.export, "plan_json", full_disk)
+    press(workbench.json_button)
+    assert "on_download_json" in workbench.status_text and "no space left" in workbench.status_text
+
+
 # ----------------------------------------------------------------------------------------------
 # Dynamic job (spawned worker process, test doubles)
-
-
-def request_for(wb, kinematic=False) -> JobRequest:
-    return JobRequest(sequence_toml=seqfile.sequence_to_toml(wb.session.sequence), kinematic=kinematic)
 
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):

@@ -17,19 +17,20 @@ import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
-from planner_core.sequence import FRAMES, MotionSequence
+from planner_core.sequence import MotionSequence
 
-from . import export
-from .editor import Editor, guarded
-from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
-from .cli import DEFAULT_HOST, DEFAULT_PORT
-from .plots import Plots
 from planner_core.ik import FrameFollower, guide_configuration
 
+from . import export
+from .editor import Editor
+from .guard import guarded
+from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
-from .session import PlanResult, Session, packaged_sequences
+from .session import PlanResult, Session
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
@@ -55,10 +56,8 @@ class Workbench:
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
-        self.job_state: JobState | None = None
         self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
         self.dynamic: dict | None = None
-        self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -82,7 +81,7 @@ class Workbench:
             self.play_button.on_click(lambda _: self.on_play())
             self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
             self.source.on_update(lambda _: self.on_time())
-            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none"] + [f for f in FRAMES if f != "T"], initial_value="none")
+            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none", *REACH_FRAMES], initial_value="none")
             self.reach_dropdown.on_update(lambda _: self.on_reach())
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}
@@ -232,7 +231,6 @@ class Workbench:
                 robot_path=self.session.robot_path,
                 options=options.to_dict(),
             )
-            self.dynamic_generation = self.session.generation
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -251,7 +249,6 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        self.job_state = state
         if state.status in ("starting", "running"):
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
@@ -317,25 +314,3 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
     return Workbench(server, session, dynamic_target=dynamic_target)
-
-
-def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
-          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
-          dynamic_target: str = DEFAULT_TARGET) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default)."""
-    if sequence is None and env is not None and robot is None:
-        matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
-        sequence = matching[0] if matching else None
-    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    server = viser.ViserServer(host=host, port=port)
-    workbench = build_app(server, session, dynamic_target)
-    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
