@@ -14,10 +14,10 @@ contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0
 and every check of verify_dynamic. Before each robot's solve a fixed workload is timed (machine_reference_ms):
 wall / reference compares runs made in different windows of this shared machine.
 
-Options are each robot's defaults (DynamicOptions.for_robot: the profile's [dynamic_weights]). --option
-overrides one DynamicOptions field (a JSON value: --option max_iterations=60 --option solver='"fddp"';
---option 'weights={"cop": 3e6}' changes only the weights named), for experiments; the bars are always
-those of the issue.
+Options are each robot's defaults (DynamicOptions.for_robot: the profile's [dynamic_weights],
+dynamic_locked_joints and [dynamic_options]). --option overrides one option by its dotted name, with a
+JSON value (--option solver.max_iterations=60 --option solver.method='"fddp"' --option weights.cop=3e6),
+for experiments; the bars are always those of the issue.
 
 --synthetic replaces the kinematic plan by planner_core.dynamic.synthetic (a backward step), to time
 the stage on a problem that does not depend on the kinematic planner.
@@ -75,18 +75,9 @@ def machine_reference_ms(robot, repeats: int = 5) -> float:
     return 1e3 * float(np.median(times))
 
 
-def robot_options(robot, overrides: dict) -> DynamicOptions:
-    """The robot's defaults (DynamicOptions.for_robot) with `overrides`; a `weights` override changes
-    only the weights it names."""
-    data = DynamicOptions.for_robot(robot).to_dict()
-    overrides = dict(overrides)
-    data["weights"].update(overrides.pop("weights", {}))
-    return DynamicOptions.from_dict({**data, **overrides})
-
-
 def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, workdir: Path) -> dict:
     robot = load_robot(name, search_path=robot_path)
-    options = robot_options(robot, overrides)
+    options = DynamicOptions.for_robot(robot, overrides)
     scene = load_scene("knee_knocker")
     kin = kinematic_plan(name, robot, scene, synthetic, workdir)
     reference = machine_reference_ms(robot)
@@ -136,7 +127,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub"])
     parser.add_argument("--robot-path", default=str(ROOT.parent / "shared" / "robots"))
-    parser.add_argument("--guess", default=DynamicOptions().initial_guess, choices=["static", "ik", "best"],
+    parser.add_argument("--guess", default=DynamicOptions().solver.initial_guess, choices=["static", "ik", "best"],
                         help="initial guess (default: the stage's own default)")
     parser.add_argument("--synthetic", action="store_true")
     parser.add_argument("--json")
@@ -144,7 +135,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     import tempfile
 
-    overrides = {"initial_guess": args.guess}
+    overrides = {"solver.initial_guess": args.guess}
     for item in args.option:
         key, _, value = item.partition("=")
         overrides[key] = json.loads(value)

@@ -21,7 +21,7 @@ from planner_core.verify_dynamic import verify_dynamic
 
 #: A 0.1 m backward step (the knee-knocker's sill is ahead), 3.2 s, 0.05 s knots: 64 knots + 2 impulses.
 DURATIONS = (0.6, 0.7, 0.6, 0.7, 0.6)
-OPTIONS = DynamicOptions(dt=0.05, max_iterations=120, time_limit_s=40.0)
+OPTIONS = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.max_iterations": 120, "solver.time_limit_s": 40.0})
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def setup(tmp_path_factory):
 def solved(setup):
     robot, scene, kin = setup
     history = []
-    options = replace(OPTIONS, locked_joints=robot.dynamic_locked_joints)   # the wrists, as by default
+    options = OPTIONS.updated({"model.locked_joints": robot.dynamic_locked_joints})   # the wrists, as by default
     plan = plan_dynamic(kin, robot, scene, options, progress=lambda i, c, g: history.append((i, c, g)))
     return plan, history
 
@@ -82,7 +82,7 @@ def test_thread_count_reaches_the_problem(setup):
 
     robot, scene, kin = setup
     for threads in (1, 2):
-        assert build_problem(kin, robot, scene, replace(OPTIONS, threads=threads)).problem.nthreads == threads
+        assert build_problem(kin, robot, scene, OPTIONS.updated({"solver.threads": threads})).problem.nthreads == threads
 
 
 def test_hand_cone_axis_follows_the_surface_normal():
@@ -238,7 +238,7 @@ def test_cancel_returns_the_last_iterate(setup):
         if i >= 2:
             event.set()
 
-    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, max_iterations=50), progress=progress, cancel=event)
+    plan = plan_dynamic(kin, robot, scene, OPTIONS.updated({"solver.max_iterations": 50}), progress=progress, cancel=event)
     assert plan.status == "cancelled" and not plan.report.converged
     assert seen == [1, 2] and plan.report.iterations == 2
     assert np.all(np.isfinite(plan.q))
@@ -248,7 +248,7 @@ def test_cancel_returns_the_last_iterate(setup):
 
 def test_time_limit(setup):
     robot, scene, kin = setup
-    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, time_limit_s=1e-3))
+    plan = plan_dynamic(kin, robot, scene, OPTIONS.updated({"solver.time_limit_s": 1e-3}))
     assert plan.status == "time_limit" and plan.report.iterations == 1
 
 
@@ -257,12 +257,12 @@ def test_relative_stop_ends_at_a_feasible_iterate(setup, solved):
     stops earlier, at a feasible iterate whose cost is within 1 % of the longer solve's."""
     robot, scene, kin = setup
     plan, history = solved
-    strict = plan_dynamic(kin, robot, scene, replace(OPTIONS, relative_stop=0.0))
+    strict = plan_dynamic(kin, robot, scene, OPTIONS.updated({"solver.relative_stop": 0.0}))
     assert plan.report.iterations < strict.report.iterations          # 34 against 43 here
     assert history[-1][2] <= 1e-9
     assert plan.report.cost <= 1.01 * strict.report.cost
-    with pytest.raises(SpecError, match="relative_stop"):
-        DynamicOptions(relative_stop=-1.0)
+    with pytest.raises(SpecError, match="solver.relative_stop"):
+        DynamicOptions().updated({"solver.relative_stop": -1.0})
 
 
 def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
@@ -274,7 +274,7 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     from planner_core.dynamic.problem import ProblemBuilder, cost_weight
 
     robot, scene, kin = setup
-    options = replace(OPTIONS, collision_rounds=0)
+    options = OPTIONS.updated({"collision.rounds": 0})
     builder = ProblemBuilder(kin, robot, scene, options)
     dp = builder.build()
     xs0, us0 = ik_guess(dp, ik_configurations(builder, robot))
@@ -283,7 +283,7 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     built = [cost_weight(owner, name) for owner, name, _ in dp.contact_costs]
 
     def solve(**changes):
-        return solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), replace(options, **changes), None, None,
+        return solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options.updated({"solver": changes}), None, None,
                                           float("inf"), 0)[1]
 
     outcome = solve()
@@ -295,8 +295,8 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     assert stopped.status == "max_iterations" and stopped.iterations == stopped.warmup == 2
     assert stopped.cost == pytest.approx(dp.problem.calc(stopped.xs, stopped.us), rel=1e-9)
     assert outcome.iterations < solve(warmup_scale=1.0).iterations      # 30 against 49 here
-    with pytest.raises(SpecError, match="warmup_scale"):
-        DynamicOptions(warmup_scale=0.0)
+    with pytest.raises(SpecError, match="solver.warmup_scale"):
+        DynamicOptions().updated({"solver.warmup_scale": 0.0})
 
 
 def test_plateau_stops_where_the_cost_no_longer_falls():
@@ -315,8 +315,8 @@ def test_plateau_stops_where_the_cost_no_longer_falls():
     off = _Monitor(None, None, float("inf"), relative_stop=1e-3, window=0)
     off.history = [(1, 1010.0, 0.0), (2, 1009.8, 0.0), (3, 1009.7, 0.0), (4, 1009.6, 0.0)]
     assert not off._stationary(expected=10.0)              # window 0: only the expected improvement counts
-    with pytest.raises(SpecError, match="plateau_window"):
-        DynamicOptions(plateau_window=-1)
+    with pytest.raises(SpecError, match="solver.plateau_window"):
+        DynamicOptions().updated({"solver.plateau_window": -1})
 
 
 def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
@@ -328,19 +328,19 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     from planner_core.dynamic.solve import run_warmup
 
     robot, scene, kin = setup
-    options = replace(OPTIONS, collision_rounds=1, collision_margin=0.1)   # every near pair counts as violated
+    options = OPTIONS.updated({"collision.rounds": 1, "collision.margin": 0.1})   # every near pair counts as violated
     builder = ProblemBuilder(kin, robot, scene, options)
     configurations = ik_configurations(builder, robot)
     dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
     xs0, us0 = ik_guess(dp, configurations)
-    first = run_warmup(dp, xs0, us0, options)        # the refinement's first solve, deterministic
+    first = run_warmup(dp, xs0, us0, options.solver)        # the refinement's first solve, deterministic
     final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
     expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
     assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0
     assert all(set(e) <= set(f) for e, f in zip(expected, final.pairs_per_node))
     assert final.collision_pairs == sum(map(len, final.pairs_per_node))
     assert outcome.iterations == len(outcome.history) > first.iterations
-    assert outcome.iterations <= options.max_iterations
+    assert outcome.iterations <= options.solver.max_iterations
     assert np.all([np.all(np.isfinite(x)) for x in outcome.xs])
     # the nodes rebuilt in place are those a whole build makes: the same cost at every node
     fresh = builder.build(pairs_per_node=final.pairs_per_node)
@@ -359,14 +359,14 @@ def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
     real = stage.solve_with_pair_refinement
 
     def boxfddp_stalls(builder, start, options, *args):
-        if builder.options.solver != "boxfddp":
+        if builder.method != "boxfddp":
             return real(builder, start, options, *args)
-        dp, outcome = real(builder, start, replace(options, max_iterations=1), *args)
+        dp, outcome = real(builder, start, options.updated({"solver.max_iterations": 1}), *args)
         return dp, replace(outcome, status="stalled")
 
     monkeypatch.setattr(stage, "solve_with_pair_refinement", boxfddp_stalls)
     robot, scene, kin = setup
-    plan = plan_dynamic(kin, robot, scene, replace(OPTIONS, max_iterations=10))
+    plan = plan_dynamic(kin, robot, scene, OPTIONS.updated({"solver.max_iterations": 10}))
     assert plan.report.solver == "fddp"
     assert set(plan.report.guesses) == {"ik/boxfddp", "ik/fddp"}
     assert plan.report.guesses["ik/boxfddp"]["status"] == "stalled"
@@ -384,7 +384,7 @@ def test_unstable_contact_gains_are_refused(setup):
         radius = max(abs(np.linalg.eigvals(step)))
         if abs(radius - 1.0) < 1e-3:
             continue                                          # too close to the boundary to call
-        options = replace(OPTIONS, contact_damping=float(kd), contact_stiffness=float(kp))
+        options = OPTIONS.updated({"contacts.damping": float(kd), "contacts.stiffness": float(kp)})
         try:
             check_contact_gains(options, float(dt), 0)
             stable = True
@@ -395,27 +395,27 @@ def test_unstable_contact_gains_are_refused(setup):
     assert decided > 350
     robot, scene, kin = setup
     with pytest.raises(SpecError) as error:
-        plan_dynamic(kin, robot, scene, replace(OPTIONS, dt=0.15))           # kd·dt about 2.8 (kd 20 /s)
-    assert error.value.field == "contact_damping" and "segment 1" in str(error.value)
+        plan_dynamic(kin, robot, scene, OPTIONS.updated({"discretisation.dt": 0.15}))           # kd·dt about 2.8 (kd 20 /s)
+    assert error.value.field == "contacts.damping" and "segment 1" in str(error.value)
     with pytest.raises(SpecError) as error:
-        build_nodes(kin, replace(OPTIONS, contact_stiffness=900.0))         # kp·dt² = 2.25 >= 4 - 2
-    assert error.value.field == "contact_stiffness"
-    assert build_nodes(kin, replace(OPTIONS, dt=0.11, contact_damping=15.0, contact_stiffness=30.0))
+        build_nodes(kin, OPTIONS.updated({"contacts.stiffness": 900.0}))         # kp·dt² = 2.25 >= 4 - 2
+    assert error.value.field == "contacts.stiffness"
+    assert build_nodes(kin, OPTIONS.updated({"discretisation.dt": 0.11, "contacts.damping": 15.0, "contacts.stiffness": 30.0}))
 
 
 def test_bad_options_name_the_field():
-    with pytest.raises(SpecError, match="initial_guess"):
-        DynamicOptions(initial_guess="zero")
-    with pytest.raises(SpecError, match="knots"):
-        DynamicOptions(knots=(10, 1))
-    with pytest.raises(SpecError, match="collision_activation"):
-        DynamicOptions(collision_margin=0.05, collision_activation=0.04)
+    with pytest.raises(SpecError, match="solver.initial_guess"):
+        DynamicOptions().updated({"solver.initial_guess": "zero"})
+    with pytest.raises(SpecError, match="discretisation.knots"):
+        DynamicOptions().updated({"discretisation.knots": [10, 1]})
+    with pytest.raises(SpecError, match="collision.activation"):
+        DynamicOptions().updated({"collision": {"margin": 0.05, "activation": 0.04}})
     with pytest.raises(SpecError) as error:
         DynamicWeights(cop=-1.0)
     assert error.value.field == "cop"
-    options = DynamicOptions(knots=(5, 6), friction={"ground": 0.8})
+    options = DynamicOptions().updated({"discretisation.knots": [5, 6], "contacts.friction": {"ground": 0.8}})
     assert DynamicOptions.from_dict(json.loads(json.dumps(options.to_dict()))) == options
-    assert options.mu("ground") == 0.8 and options.mu("sill_top") == options.default_friction
+    assert options.contacts.mu("ground") == 0.8 and options.contacts.mu("sill_top") == options.contacts.default_friction
 
 
 def test_robot_profile_weights_reach_the_options(tmp_path):
@@ -424,8 +424,8 @@ def test_robot_profile_weights_reach_the_options(tmp_path):
     text = (robots_dir() / "g1.toml").read_text().split("\n[dynamic_weights]")[0]   # any weights of the profile dropped
     path = tmp_path / "g1.toml"
     path.write_text(text + "\n[dynamic_weights]\ncontact_velocity = 2e6\n")
-    options = DynamicOptions.for_robot(load_robot(path), max_iterations=7)
-    assert options.weights.contact_velocity == 2e6 and options.max_iterations == 7
+    options = DynamicOptions.for_robot(load_robot(path), {"solver.max_iterations": 7})
+    assert options.weights.contact_velocity == 2e6 and options.solver.max_iterations == 7
     assert options.weights.cop == DynamicOptions().weights.cop          # the rest keep their defaults
     path.write_text(text + "\n[dynamic_weights]\ncontact_velocty = 2e6\n")
     with pytest.raises(SpecError) as error:
@@ -444,14 +444,15 @@ def test_robot_profile_options_reach_the_options(tmp_path):
 
     text = (robots_dir() / "g1.toml").read_text()
     path = tmp_path / "g1.toml"
-    path.write_text(text + "\n[dynamic_options]\ncollision_margin = 0.03\ndt = 0.05\n")
+    path.write_text(text + "\n[dynamic_options]\ncollision.margin = 0.03\ndiscretisation.dt = 0.05\n")
     robot = load_robot(path)
-    options = DynamicOptions.for_robot(robot, dt=0.045)
-    assert options.collision_margin == 0.03 and options.dt == 0.045                # the call's changes win
-    assert options.locked_joints == robot.dynamic_locked_joints
+    options = DynamicOptions.for_robot(robot, {"discretisation.dt": 0.045})
+    assert options.collision.margin == 0.03 and options.discretisation.dt == 0.045      # the call's changes win
+    assert options.model.locked_joints == robot.dynamic_locked_joints
     assert robot.source_digest == load_robot("g1").source_digest                   # the reach cache stays valid
-    for table, field in (("weights = 1", "dynamic_options.weights"), ("colision_margin = 0.03", "dynamic_options.colision_margin"),
-                         ("dt = -0.04", "dynamic_options.dt"), ('dt = "fast"', "dynamic_options")):
+    for table, field in (("weights.cop = 1", "dynamic_options"), ("collision.mragin = 0.03", "dynamic_options.collision.mragin"),
+                         ("dt = 0.04", "dynamic_options.dt"), ("discretisation.dt = -0.04", "dynamic_options.discretisation.dt"),
+                         ('discretisation.dt = "fast"', "dynamic_options.discretisation.dt")):
         path.write_text(text + f"\n[dynamic_options]\n{table}\n")
         with pytest.raises(SpecError) as error:
             DynamicOptions.for_robot(load_robot(path))
@@ -638,7 +639,7 @@ def test_region_barrier_bounds_frames_not_in_contact_on_a_real_plan():
 
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
-    coarse = DynamicOptions(knots=(4, 4, 4, 4, 4), initial_guess="static", contact_damping=1.0, contact_stiffness=1.0)
+    coarse = DynamicOptions().updated({"discretisation.knots": [4] * 5, "solver.initial_guess": "static", "contacts": {"damping": 1.0, "stiffness": 1.0}})
     problem = build_problem(kin, robot, scene, coarse)   # 0.75 s knots: gains stable there (check_contact_gains)
     times = np.array([n.t for n in problem.nodes])
     checked = 0

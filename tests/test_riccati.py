@@ -33,7 +33,7 @@ def build_step(folder):
     path.write_text(step_sequence_toml(robot, scene, step=-0.10, durations=(0.3, 0.4, 0.3, 0.4, 0.3)))
     kin = synthetic_plan(path, scene, robot)
     planning = robot.with_locked_joints(robot.dynamic_locked_joints)
-    options = replace(DynamicOptions(dt=0.05), solver="boxfddp")
+    options = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.method": "boxfddp"})
     builder = ProblemBuilder(kin, planning, scene, options)
     configurations = ik_configurations(builder, planning)
     dp = builder.build(collision_configurations=configurations)
@@ -176,5 +176,5 @@ def test_the_dynamic_stage_solves_with_it(monkeypatch, problem):
     made = []
     original = _riccati.SolverBoxFDDP
     monkeypatch.setattr(solve._riccati, "SolverBoxFDDP", lambda p: made.append(p) or original(p))
-    outcome = solve.run_solver(dp, xs, us, replace(DynamicOptions(), max_iterations=1))
+    outcome = solve.run_solver(dp, xs, us, replace(DynamicOptions().solver, max_iterations=1))
     assert made and outcome.iterations == 1

@@ -30,7 +30,7 @@ def built():
     """(builder, problem) of the G1 crossing on coarse knots, collision pairs chosen at the IK guess."""
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
-    coarse = DynamicOptions(knots=(4, 4, 4, 4, 4), contact_damping=1.0, contact_stiffness=1.0)   # (gains stable at 0.75 s)
+    coarse = DynamicOptions().updated({"discretisation.knots": [4] * 5, "contacts": {"damping": 1.0, "stiffness": 1.0}})   # (gains stable at 0.75 s)
     builder = ProblemBuilder(kin, robot, scene, coarse)
     return builder, builder.build(collision_configurations=ik_configurations(builder, robot))   # pairs near the sill
 
@@ -124,7 +124,7 @@ def test_collision_barriers_between_knots_sit_half_way_through_the_interval_befo
 
     builder, dp = built
     model, rng = dp.model, np.random.default_rng(7)
-    margin = builder.options.collision_margin
+    margin = builder.options.collision.margin
     checked = 0
     for n in range(1, len(dp.nodes) - 1):
         costs = node_costs(dp, n)[0]

@@ -56,7 +56,7 @@ class Workbench:
         self.playing = False
         self.job: DynamicJob | None = None
         self.job_state: JobState | None = None
-        self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
+        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
         self.dynamic: dict | None = None
         self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
@@ -224,8 +224,8 @@ class Workbench:
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
-            options = DynamicOptions.for_robot(self.session.robot, threads=1)
-            self.iteration_budget = options.max_iterations
+            options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
+            self.iteration_budget = options.solver.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
                 folder=str(self.session.path.parent) if self.session.path else "",

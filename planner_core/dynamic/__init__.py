@@ -6,7 +6,7 @@ One shooting problem over the whole horizon (problem.py), solved with SolverBoxF
 the paper's static guess or an IK warm start (initial.py); the result is a DynamicPlan (result.py)
 whose report is measured on the output (extract.py). planner_core.verify_dynamic re-checks it
 independently. `options=None` means the robot's defaults, `DynamicOptions.for_robot(robot)` (the
-profile's `[dynamic_weights]` and `dynamic_locked_joints`). Joints in options.locked_joints are held
+profile's `[dynamic_weights]` and `dynamic_locked_joints`). Joints in options.model.locked_joints are held
 at their standing value during the solve (locked.py); the plan is always on the robot's full model.
 
 Cancellation: `cancel` is a callable returning bool or an object with `is_set()` (threading.Event).
@@ -43,26 +43,26 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
     """Solve the problem `start()` gives from its guess, (dp, xs0, us0): the warm-up first (unless
     warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
     guess's configurations, which can be far from where the links go: after the warm-up, and then up to
-    options.collision_rounds times after a solve, if the iterate brings a pair that has no barrier
+    options.collision.rounds times after a solve, if the iterate brings a pair that has no barrier
     within collision_margin, add every pair within collision_activation of it, give the nodes whose
     pairs changed new models (ProblemBuilder.rebuild: in place, the other nodes are kept), and continue
     from the iterate, within the same iteration budget and deadline. Returns the last problem and the
     combined outcome. The problem comes from `start` so that nothing outside holds it (see
     plan_dynamic)."""
     dp, xs0, us0 = start()
-    warmup = options.warmup_scale < 1.0 and bool(dp.contact_costs)
-    outcome = (run_warmup if warmup else run_solver)(dp, xs0, us0, options, progress, cancel, deadline, offset)
+    warmup = options.solver.warmup_scale < 1.0 and bool(dp.contact_costs)
+    outcome = (run_warmup if warmup else run_solver)(dp, xs0, us0, options.solver, progress, cancel, deadline, offset)
     full_solves = 0 if warmup else 1
-    for _ in range(options.collision_rounds + (1 if warmup else 0)):
-        remaining = options.max_iterations - outcome.iterations
+    for _ in range(options.collision.rounds + (1 if warmup else 0)):
+        remaining = options.solver.max_iterations - outcome.iterations
         if outcome.status in ("cancelled", "time_limit") or remaining < 1:
             break
-        merged = _pairs_near(builder, dp, outcome.xs, options) if options.collision_rounds > 0 else None
+        merged = _pairs_near(builder, dp, outcome.xs, options) if options.collision.rounds > 0 else None
         if merged is None and full_solves > 0:
             break
         if merged is not None:
             dp = builder.rebuild(dp, merged)
-        outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options, max_iterations=remaining), progress,
+        outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options.solver, max_iterations=remaining), progress,
                                           cancel, deadline, offset + outcome.iterations))
         full_solves += 1
     if full_solves == 0 and outcome.status in ("converged", "stalled"):   # the budget ended with the warm-up
@@ -75,7 +75,7 @@ def _pairs_near(builder: ProblemBuilder, dp, xs, options: DynamicOptions) -> lis
     when every pair within collision_margin there already has a barrier."""
     configurations = [x[: dp.model.nq] for x in xs]
     distances = builder.pair_distances(configurations)
-    violated = builder.pairs_within(distances, options.collision_margin)
+    violated = builder.pairs_within(distances, options.collision.margin)
     if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
         return None
     return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_within(distances))]
@@ -88,7 +88,7 @@ def _preference(outcome: SolveOutcome) -> tuple[int, float]:
 
 def _solvers(options: DynamicOptions) -> tuple[str, ...]:
     """The solvers to try, in order: "auto" is BoxFDDP, then FDDP (torque barrier) if BoxFDDP stalls."""
-    return ("boxfddp", "fddp") if options.solver == "auto" else (options.solver,)
+    return ("boxfddp", "fddp") if options.solver.method == "auto" else (options.solver.method,)
 
 
 def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, progress: Progress | None = None,
@@ -97,11 +97,11 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     options = DynamicOptions.for_robot(robot) if options is None else options
     set_openmp_threads(1)   # Eigen's products stay on one thread (DESIGN.md pitfall); the node loops use options.threads
     started = time.perf_counter()
-    deadline = started + options.time_limit_s
-    planning = robot.with_locked_joints(options.locked_joints) if options.locked_joints else robot
-    need_ik = options.initial_guess in ("ik", "best") or (options.collision and bool(scene.obstacles))
+    deadline = started + options.solver.time_limit_s
+    planning = robot.with_locked_joints(options.model.locked_joints) if options.model.locked_joints else robot
+    need_ik = options.solver.initial_guess in ("ik", "best") or (options.collision.enabled and bool(scene.obstacles))
     shapes = robot_shapes(planning) if scene.obstacles else ()     # for every problem and the report
-    builders = {solver: ProblemBuilder(kin_plan, planning, scene, replace(options, solver=solver), shapes)
+    builders = {solver: ProblemBuilder(kin_plan, planning, scene, replace(options, solver=replace(options.solver, method=solver)), shapes)
                 for solver in _solvers(options)}
     configurations = ik_configurations(next(iter(builders.values())), planning) if need_ik else None
     build_seconds = time.perf_counter() - started      # the builders and the IK guess so far
@@ -118,7 +118,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
         xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, configurations)
         return dp, xs0, us0
 
-    guesses = ("static", "ik") if options.initial_guess == "best" else (options.initial_guess,)
+    guesses = ("static", "ik") if options.solver.initial_guess == "best" else (options.solver.initial_guess,)
     outcomes, chosen, dp = {}, None, None
     offset = 0
     for guess in guesses:
@@ -152,6 +152,6 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     return DynamicPlan(
         robot=robot.name, environment=scene.name, t=t, q=q, v=v, tau=tau, contacts=spans,
         forces=MappingProxyType(forces), joint_names=tuple(robot.joint_names),
-        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.armature),   # held joints: a = 0
+        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.model.armature),   # held joints: a = 0
         report=report, options=MappingProxyType(options.to_dict()),
     )

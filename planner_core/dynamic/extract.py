@@ -32,7 +32,7 @@ def contact_spans(kin_plan, options) -> tuple[ContactSpan, ...]:
             spans.append((frame, current[0], float(times[-1]), current[1]))
     return tuple(
         ContactSpan(frame=f, t0=t0, t1=t1, surface=s.name, point=tuple(float(x) for x in s.point),
-                    normal=tuple(float(x) for x in s.normal), mu=options.mu(s.name))
+                    normal=tuple(float(x) for x in s.normal), mu=options.contacts.mu(s.name))
         for f, t0, t1, s in sorted(spans, key=lambda item: (item[1], item[0]))
     )
 

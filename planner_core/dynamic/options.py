@@ -1,307 +1,342 @@
-"""Options of the dynamic stage: every field documented with its default and where it comes from."""
+"""Options of the dynamic stage, in groups: discretisation, contacts, limits, collision, model, solver
+and the cost weights. Every field has one line of doc (units, meaning) and a range that is checked
+when the options are made: a value outside it is a SpecError naming the field (`collision.margin`),
+and, for a robot profile's `[dynamic_options]` or `[dynamic_weights]`, the file.
+
+    options = DynamicOptions.for_robot(robot, {"solver.threads": 1})
+    options.collision.margin, options.to_dict()["solver"]["max_iterations"]
+
+Names are dotted `group.field` everywhere: in Python (`options.collision.margin`), in a profile
+(`[dynamic_options]` `collision.margin = 0.03`, TOML's dotted keys), in bench/dynamic.py's `--option`
+and in the plan JSON's nested `options`. Why each default is what it is: docs/tuning.md.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+import math
+from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
-from typing import Mapping
+from typing import Any, Mapping
 
 from ..errors import SpecError
 
-#: Coulomb friction coefficient used for a surface the options do not name. 0.6 is a conservative
-#: value for rubber soles on steel deck plate (dry rubber on steel is typically quoted 0.6-0.8).
+#: Coulomb friction coefficient of a surface the options do not name (rubber soles on steel deck plate).
 DEFAULT_FRICTION = 0.6
 
 
 @dataclass(frozen=True)
-class DynamicWeights:
-    """Cost weights (dimensionless multipliers of squared residuals in SI units).
+class Range:
+    """A closed or half-open interval of numbers; `integer` asks for an int, `even` for an even one."""
 
-    Friction 1e7, contact velocity 1e6 and CoP 1e6 are the values with which the G1 knee-knocker
-    crossing passes every independent check (friction 1e-4·mg, slip 0.7 cm/s, CoP inside the sole);
-    at 1e4/1e5/1e4 it converged faster but left friction at 7.5e-2·mg and slip at 1.9 cm/s.
+    low: float
+    high: float
+    open_low: bool = False
+    open_high: bool = False
+    integer: bool = False
+    even: bool = False
 
-    Velocity 1e2 (it was 1e1): what limits FDDP's steps is its closed-loop rollout, not the cost. At 1e1,
-    151-169 of G1's 375 knots had a closed-loop step map (Fx - Fu K) with spectral radius above 1 (at most
-    1.44: knees, hips and the arm on the jamb), and the rollout diverged at steps 1 and 0.5. At 1e2 it is
-    11-18 knots (at most 1.19), and the crossings converge in about half the iterations (G1 68 against 140,
-    Valkyrie 52 against 74), every check passing; at 1e3 G1 fails the CoP, slip and clearance checks
-    (measured). ergoCub's profile sets 50 (with its own 3 cm collision margin: see robots/ergocub.toml).
-    Posture 10 (it was 1), for the same reason: with velocity 1e2, G1 then takes 53 iterations instead of
-    68, Valkyrie 45 instead of 52, ergoCub 92 instead of 94, every check passing. At 30 G1 takes 44, but
-    ergoCub's toe goes 1.2 cm into the sill; at 100 G1 takes 37 and a contact slips at 1.04 cm/s.
+    def problem(self, value) -> str | None:
+        """Why `value` is refused, or None."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.integer and not isinstance(value, int)):
+            return f"expected {'an integer' if self.integer else 'a number'}, got {value!r}"
+        inside = ((value > self.low if self.open_low else value >= self.low)
+                  and (value < self.high if self.open_high else value <= self.high))   # False for NaN
+        if not inside or (self.even and value % 2):
+            return f"must be {'an even number ' if self.even else ''}in {self}, got {value!r}"
+        return None
 
-    Running costs are integrated (multiplied by the knot's dt); impulse and terminal costs are not.
-    Every weight is non-negative (a negative one would reward what it is meant to penalise).
-    """
+    def __str__(self) -> str:
+        return f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}{')' if self.open_high else ']'}"
 
-    track_motion: float = 3e4      # frames with a target in the segment (m)
-    track_fixed: float = 3e4       # fixed frames not in contact (torso, knees, hands held still)
-    track_knee: float = 1e2        # knees (their position follows from the hip and foot)
-    track_free: float = 1e1        # frames left to the optimiser (the kinematic plan's choice)
-    foot_rotation: float = 1e3     # swing feet stay parallel to their stance orientation (rad)
-    torso_rotation: float = 1e2    # torso stays at its standing orientation (rad)
-    posture: float = 1e1           # joints to the standing pose (rad)
-    velocity: float = 1e2          # joint and base velocities (rad/s, m/s)
-    control: float = 1e3           # torques normalised by their limits
-    friction: float = 1e7          # barrier on the linearised friction cone (N)
-    contact_velocity: float = 1e6  # contact points at rest while in contact (m/s, rad/s)
-    cop: float = 1e6               # barrier on the centre-of-pressure box (N, N·m)
-    torque_limits: float = 1e2     # barrier on |tau| (N·m) with solver = "fddp"
-    joint_limits: float = 1e5      # barrier on joint position and velocity limits
-    collision: float = 1e6         # barrier on collision distance (m)
-    region: float = 1e6            # barrier keeping frames in boxes inside their IRIS regions (m)
-    impulse_track: float = 1e5     # landing frame position at an impulse (m)
-    terminal_track: float = 1e5    # every frame's final reference (m)
-    terminal_posture: float = 1e2  # the standing pose at the end (rad)
-    terminal_velocity: float = 1e3  # standing still at the end (rad/s)
 
-    def __post_init__(self):
-        for item in fields(self):
-            value = getattr(self, item.name)
-            if not value >= 0.0:   # NaN too
-                raise SpecError("DynamicWeights", item.name, f"must be non-negative, got {value}")
+def number(default, low: float, high: float, doc: str, *, open_low=False, open_high=False, integer=False, even=False):
+    """A numeric field: `doc` is its one line (units first), [low, high] its range."""
+    return field(default=default, metadata={"doc": doc, "check": Range(low, high, open_low, open_high, integer, even)})
+
+
+def choice(default: str, choices: tuple[str, ...], doc: str):
+    return field(default=default, metadata={"doc": doc, "check": choices})
+
+
+def flag(default: bool, doc: str):
+    return field(default=default, metadata={"doc": doc, "check": bool})
+
+
+def validate(owner) -> None:
+    """Raise SpecError(type name, field, problem) for the first field of `owner` outside its range."""
+    for item in fields(owner):
+        check, value = item.metadata.get("check"), getattr(owner, item.name)
+        if isinstance(check, Range):
+            problem = check.problem(value)
+        elif check is bool:
+            problem = None if isinstance(value, bool) else f"expected true or false, got {value!r}"
+        elif isinstance(check, tuple):
+            problem = None if value in check else f"expected one of {', '.join(check)}, got {value!r}"
+        else:
+            continue
+        if problem:
+            raise SpecError(type(owner).__name__, item.name, problem)
+
+
+WEIGHT = dict(low=0.0, high=1e12)   # every weight: non-negative (a negative one rewards what it penalises), finite
 
 
 @dataclass(frozen=True)
-class DynamicOptions:
-    """How the dynamic stage discretises, weighs and solves (paper IV-C).
+class DynamicWeights:
+    """Cost weights: dimensionless multipliers of squared residuals in SI units; running costs are
+    integrated (× the knot's dt), impulse and terminal costs are not."""
 
-    knots:  knots per segment; None means `ceil(duration / dt)` each. The paper used
-            (80, 150, 80, 150, 100) for G1's five knee-knocker segments.
-    dt:     knot spacing (s) when `knots` is None. 0.06 (it was 0.04): with the contact gains scaled to
-            keep contact_damping·dt and contact_stiffness·dt² about as they were (30 and 100 at 0.04 s),
-            the knee-knocker crossings take about as many iterations over 2/3 of the knots. Measured
-            with barriers at the knots only: G1 36 iterations against 32, Valkyrie 54 against 46,
-            ergoCub 67 against 70, every check passing; with 30 and 100 at 0.06 s, ergoCub took 99.
-            ergoCub's profile sets 0.07 (robots/ergocub.toml says why).
-    friction: Coulomb μ per surface name; others use `default_friction` (DEFAULT_FRICTION).
-    friction_facets: facets of the inner linearised cone (Crocoddyl FrictionCone, inner approximation).
-    friction_margin: fraction of μ kept free in the cone barrier (the solve uses (1 - margin) μ; the
-            report and the verification use μ). The barrier is soft: an optimum that leans on the cone
-            sits slightly outside it. On the G1 crossing a hand on a jamb carried 34 N at 0.62 of its
-            normal force with μ = 0.6 (violation 1.8e-3 m g); with 0.1 the violation is 0 (measured).
-    normal_force_margin: lower bound on every contact's normal force in the cone barrier, as a
-            fraction of body weight: it keeps an unloaded hand from pulling (-f_n) or sliding at f_n ≈ 0.
-            On the G1 crossing the left hand pulled 0.5 N (1.5e-3 m g) at 0; at 3e-3 it pushes 1 N.
-    cop_margin: fraction of the sole half-extents kept free of the centre of pressure (0 = whole sole).
-    joint_limit_margin: rad kept from each joint position limit in the barrier (less where the
-            standing pose itself is closer to the limit). The barrier is soft:
-            at 0.02 ergoCub ended 0.042 rad beyond a limit; at 0.08 it stays within, and G1 still
-            passes every check (measured on the knee-knocker).
-    region_barrier: keep every planned frame not in contact inside an axis-aligned box within the
-            IRIS region of its Bézier piece at that knot (native Crocoddyl bounds, cheap).
-    collision: also put a barrier on coal distances between the robot's collision geometry and the
-            obstacles (at knots whose IK pose comes within `collision_activation` m): it covers what
-            the frames' boxes cannot (G1's thighs, ergoCub's toes). The residual is compiled (4.4 µs per
-            pair). Measured on the G1 crossing: region boxes alone converge in 198 iterations but leave
-            a thigh 5.7 cm inside the sill; with both it converges clear of the sill.
-    collision_margin: distance (m) below which the barrier acts.
-    collision_activation: pairs within this distance (m) at a knot's configuration get a barrier there.
-    collision_samples: configurations between two consecutive knots, evenly spaced, that get the
-            barrier too (on the pairs that have one at both knots): the knots are 0.06 s apart and a
-            swinging foot moves up to ~0.8 m/s, so with barriers at the knots only the links cut into
-            the sill between them (measured on the knee-knocker at 0.04 s knots: ergoCub 2.3 cm,
-            Valkyrie 1.5 cm, both clear at every knot). Each is a coal-distance residual at
-            q[k] ⊕ (-s dt v[k]) of knot k's state, the configuration a fraction s of the interval
-            before it (see collision.distance_residual).
-    collision_rounds: after a solve, re-choose the pairs at the solution and, if that adds any,
-            continue from it (at most this many times, within the same budget). The first pairs come
-            from the IK guess, which can be far from where the links go: on Valkyrie an elbow ended
-            18 cm inside a jamb that no barrier covered (measured).
-    locked_joints: joints held at their standing value during the solve (Robot.with_locked_joints): the
-            problem is built on the robot without them, and the plan puts them back (at rest, with the
-            torque that holds them, from Pinocchio's RNEA on the full model: DynamicPlan's joints are
-            always the robot's). The default is the profile's `dynamic_locked_joints`: G1's wrists and
-            Valkyrie's neck, which no planned frame needs (a hand is a point contact). Measured on the
-            knee-knocker: per iteration calcDiff 0.77x, backward pass 0.63x on G1; G1 33 iterations
-            instead of 44, Valkyrie 44 instead of 45, every check passing. ergoCub keeps its wrists:
-            held, they left a palm 1.2 cm inside a jamb after 188 iterations.
-    armature: reflected rotor inertia (kg·m²) given to every actuated joint whose model has less. The
-            URDFs here have none; without it G1's wrists (3e-4 kg·m² about their axes) make the
-            Euler-discretised dynamics so stiff that FDDP's backward pass fails at every regularisation.
-            The value is recorded in the plan and the verification uses the same model.
-    contact_damping: Baumgarte velocity gain (1/s) of the contact models. With contact_stiffness it must
-            keep the Euler-discretised contact stable at every segment's knot spacing dt:
-            contact_damping·dt < 2 and contact_stiffness·dt² < 4 - 2 contact_damping·dt (a SpecError
-            otherwise; at dt 0.08 30 /s broke the first and FDDP stalled at once). 20 /s and 44 /s² (at
-            dt 0.06: 1.2 and 0.16) are 30 and 100 at dt 0.04 scaled by dt and dt²; for finer knots the
-            same gains stay stable, for coarser ones scale them alike.
-    contact_stiffness: Baumgarte position gain (1/s²) towards the planned contact placement. With 0 the
-            Euler-discretised contacts drifted: on the G1 crossing a stance sole moved 2 cm and sank
-            1.4 cm into the floor, on Valkyrie 7.7 cm and 4.7 cm, each within the 1 cm/s slip bar.
-            At 100 (0.04 s knots) they stay within 5 mm on all three crossings; at 0.04 s knots 50
-            let Valkyrie slip at 1.01 cm/s and ergoCub fail joint limits, slip and clearance. At 44
-            and 0.06 s knots every contact stays within 1 cm (bench/dynamic.py: "contacts hold").
-    initial_guess: "ik" (inverse kinematics of the Bézier references per knot; the default: on the
-            G1 knee-knocker it converges in 53 iterations at cost 4839 passing every check, where the
-            paper's "static" guess converges in 68 at 4940 with friction at 1.9e-3 m g; with the
-            earlier weights (velocity 1e1, posture 1) static stalled at 2.1e4 with a knee 15 cm
-            inside the sill), "static" (standing pose with
-            gravity-compensating torques), or "best" (solve from both and keep the better:
-            converged first, then lower cost).
-    warmup_scale: the first solve from the guess runs with the friction, CoP and contact-velocity
-            weights scaled by this factor, until feasible and stationary by the relative stop (see
-            relative_stop) at warmup_relative_stop; the full problem then goes on from there (1 turns
-            it off).
-            The guess's contact forces lie far outside the cones (friction is 98 % of its cost on G1),
-            and with the full weights FDDP spent ~70 iterations at steps of 1.5-6 % closing the gaps;
-            the warm-up reaches a feasible iterate in ~25 on G1, ~60 on ergoCub (measured). The collision
-            pairs are re-chosen at the warm-up's iterate (see collision_rounds).
-    warmup_relative_stop: 5e-2 (it was 1e-2): the full problem reshapes the iterate anyway, so the
-            warm-up's fine convergence was wasted. Measured on the knee-knocker: G1 30 iterations
-            instead of 33, Valkyrie 43 instead of 44, ergoCub 74 instead of 92, every check passing
-            (ergoCub friction 9.1e-4 m g, against 3.9e-4); 1e-1 gave the same; at 3e-3 G1 took 36
-            and friction failed at 1.6e-3.
-    max_iterations, time_limit_s: solver budget (the warm-up's iterations count in it); the time
-            limit is checked after every iteration.
-    threads: Crocoddyl's OpenMP threads for its loops over the nodes (calc, calcDiff); 2, the cores of
-            this machine, by default. Each node is computed alike, so the iterates do not depend on it.
-            Measured on the G1 crossing: 8.7 s against 11.4 s with 1 thread (calcDiff 113 ms against
-            205 ms). With 2 or more, the line search also tries two step lengths at a time
-            (_riccati.cpp: the same steps, up to rounding; ergoCub's solve took 28.6 and 25.3 s
-            against 30.4 and 33.3 s, run alternately). Eigen's own products stay on one thread
-            (solve.set_openmp_threads: DESIGN.md's 2-core pitfall); the workbench's background job
-            uses 1, since the GUI and its kinematic replans share the machine.
-    stop_threshold: FDDP's own stopping criterion (th_stop, absolute: expected cost improvement).
-    regularisation_growth: the factor FDDP's regularisation grows by after a step of at most 1 % (its
-            reg_incFactor; Crocoddyl's default is 10). Where the line search fails at every step length,
-            the next step needed about 1e-2 from 1e-9: in tens that took 7 iterations in a row on the
-            ergoCub crossing, twice, in thousands 3 (84 -> 77 iterations; G1 and Valkyrie, which have
-            no such runs of failures, unchanged at 33 and 51; measured).
-    relative_stop: also stop, converged, at a dynamically feasible iterate (gap <= 1e-9) whose
-            expected improvement (Crocoddyl's `stop`) is below relative_stop × cost. 2e-3 (it was
-            1e-3): on the knee-knocker crossings the iterations 1e-3 adds lower Valkyrie's cost by
-            0.02 % (44 -> 51 iterations) and ergoCub's by 0.3 % (58 -> 71) and change no check of the
-            verification; G1 stops at 33 either way (measured). At 3e-3 Valkyrie stopped 0.98 cm into
-            the sill, against -0.79 cm at 2e-3. Earlier, on the G1 crossing, the absolute 1e-5 went on
-            from iteration ~100 to 168, lowering the cost by 0.5 % and changing no check.
-    plateau_window: also stop, converged, at a feasible iterate whose cost fell by less than
-            relative_stop × cost over the last plateau_window iterations (from a feasible iterate; 0
-            turns it off). On the ergoCub crossing the expected improvement stayed above the relative
-            test for 60 iterations while the cost fell 0.8 %; with a window of 10 it stops after 134
-            iterations instead of 170, every check still passing (G1: unchanged; Valkyrie: 74 against 72).
-    solver: "boxfddp" (torque bounds as control box), "fddp" (torque limits as a barrier at
-            torque_barrier_fraction of them), or "auto" (the default): BoxFDDP, then FDDP from the
-            same guess when BoxFDDP stalls. Measured on the knee-knocker: BoxFDDP passes every
-            physical check on G1 in about 100 iterations (FDDP: 159, friction 1.4e-3); on Valkyrie
-            BoxFDDP stalls after 17-89 (the guess's torques lie far outside the box) where FDDP
-            converges.
-    """
-
-    knots: tuple[int, ...] | None = None
-    dt: float = 0.06
-    friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-    default_friction: float = DEFAULT_FRICTION
-    friction_facets: int = 4
-    friction_margin: float = 0.1
-    normal_force_margin: float = 3e-3
-    cop_margin: float = 0.1
-    joint_limit_margin: float = 0.08
-    velocity_limit_fraction: float = 0.9
-    torque_limit_fraction: float = 1.0
-    torque_barrier_fraction: float = 0.95
-    collision: bool = True
-    region_barrier: bool = True
-    collision_margin: float = 0.02
-    collision_activation: float = 0.10
-    collision_rounds: int = 2
-    collision_samples: int = 1
-    contact_damping: float = 20.0
-    contact_stiffness: float = 44.0
-    locked_joints: tuple[str, ...] = ()
-    armature: float = 0.05
-    contact_inverse_damping: float = 0.0
-    warmup_scale: float = 1e-3
-    warmup_relative_stop: float = 5e-2
-    initial_guess: str = "ik"
-    max_iterations: int = 300
-    time_limit_s: float = 600.0
-    threads: int = 2
-    stop_threshold: float = 1e-5
-    regularisation_growth: float = 1e3
-    relative_stop: float = 2e-3
-    plateau_window: int = 10
-    solver: str = "auto"
-    weights: DynamicWeights = field(default_factory=DynamicWeights)
+    track_motion: float = number(3e4, doc="frames with a target in the segment (m)", **WEIGHT)
+    track_fixed: float = number(3e4, doc="fixed frames not in contact: torso, knees, hands held still (m)", **WEIGHT)
+    track_knee: float = number(1e2, doc="knees, whose position follows from the hip and foot (m)", **WEIGHT)
+    track_free: float = number(1e1, doc="frames left to the optimiser, towards the kinematic plan's choice (m)", **WEIGHT)
+    foot_rotation: float = number(1e3, doc="swing feet parallel to their stance orientation (rad)", **WEIGHT)
+    torso_rotation: float = number(1e2, doc="torso at its standing orientation (rad)", **WEIGHT)
+    posture: float = number(1e1, doc="joints towards the standing pose (rad)", **WEIGHT)
+    velocity: float = number(1e2, doc="joint and base velocities (rad/s, m/s)", **WEIGHT)
+    control: float = number(1e3, doc="torques normalised by their limits", **WEIGHT)
+    friction: float = number(1e7, doc="barrier on the linearised friction cone (N, relative to body weight)", **WEIGHT)
+    contact_velocity: float = number(1e6, doc="contact points at rest while in contact (m/s, rad/s)", **WEIGHT)
+    cop: float = number(1e6, doc="barrier on the centre-of-pressure box (N, N·m, relative to body weight)", **WEIGHT)
+    torque_limits: float = number(1e2, doc="barrier on |tau| (N·m) when the solver is fddp", **WEIGHT)
+    joint_limits: float = number(1e5, doc="barrier on joint position and velocity limits (rad, rad/s)", **WEIGHT)
+    collision: float = number(1e6, doc="barrier on coal distances to the obstacles (m)", **WEIGHT)
+    region: float = number(1e6, doc="barrier keeping frames in boxes inside their IRIS regions (m)", **WEIGHT)
+    impulse_track: float = number(1e5, doc="landing frame placement at an impulse (m, rad)", **WEIGHT)
+    terminal_track: float = number(1e5, doc="every frame's final reference (m)", **WEIGHT)
+    terminal_posture: float = number(1e2, doc="the standing pose at the end (rad)", **WEIGHT)
+    terminal_velocity: float = number(1e3, doc="standing still at the end (rad/s)", **WEIGHT)
 
     def __post_init__(self):
-        if self.initial_guess not in ("static", "ik", "best"):
-            raise SpecError("DynamicOptions", "initial_guess", f"expected static, ik or best, got {self.initial_guess!r}")
-        if self.solver not in ("auto", "boxfddp", "fddp"):
-            raise SpecError("DynamicOptions", "solver", f"expected auto, boxfddp or fddp, got {self.solver!r}")
-        if self.dt <= 0.0:
-            raise SpecError("DynamicOptions", "dt", "must be positive")
-        if self.knots is not None and any(int(k) < 2 for k in self.knots):
-            raise SpecError("DynamicOptions", "knots", "every segment needs at least 2 knots")
-        if self.collision_margin > self.collision_activation:
-            raise SpecError("DynamicOptions", "collision_activation",
-                            f"{self.collision_activation} m is below collision_margin {self.collision_margin} m: "
-                            "pairs must get their barrier before it acts")
-        if self.collision_rounds < 0:
-            raise SpecError("DynamicOptions", "collision_rounds", "must be non-negative")
-        if self.collision_samples < 0:
-            raise SpecError("DynamicOptions", "collision_samples", "must be non-negative (0: at the knots only)")
-        if self.plateau_window < 0:
-            raise SpecError("DynamicOptions", "plateau_window", "must be non-negative (0 turns it off)")
-        if self.relative_stop < 0.0:
-            raise SpecError("DynamicOptions", "relative_stop", "must be non-negative (0 turns it off)")
-        if not 0.0 < self.warmup_scale <= 1.0:
-            raise SpecError("DynamicOptions", "warmup_scale", "must be in (0, 1] (1 turns the warm-up off)")
-        if not 0.0 <= self.friction_margin < 1.0:
-            raise SpecError("DynamicOptions", "friction_margin", "must be in [0, 1)")
-        if not self.regularisation_growth > 1.0:
-            raise SpecError("DynamicOptions", "regularisation_growth", "must be above 1")
-        if self.threads < 1:
-            raise SpecError("DynamicOptions", "threads", "must be at least 1")
-        object.__setattr__(self, "friction", MappingProxyType(dict(self.friction)))
-        object.__setattr__(self, "locked_joints", tuple(self.locked_joints))
+        validate(self)
 
-    @classmethod
-    def for_robot(cls, robot, **changes) -> "DynamicOptions":
-        """The defaults with the robot profile's `[dynamic_weights]` (the paper tuned its weights per
-        robot too), `dynamic_locked_joints` and `[dynamic_options]`, then `changes` (option fields)."""
-        known = {f.name for f in fields(DynamicWeights)}
-        for name in robot.dynamic_weights:
-            if name not in known:
-                raise SpecError(robot.profile_path, f"dynamic_weights.{name}", f"unknown weight (known: {', '.join(sorted(known))})")
-        settable = {f.name for f in fields(cls)} - {"weights", "locked_joints"}
-        for name in robot.dynamic_options:
-            if name not in settable:
-                hint = {"weights": " (use [dynamic_weights])", "locked_joints": " (use dynamic_locked_joints)"}.get(name, "")
-                raise SpecError(robot.profile_path, f"dynamic_options.{name}",
-                                f"not a profile option{hint} (known: {', '.join(sorted(settable))})")
-        try:
-            defaults = cls(weights=DynamicWeights(**robot.dynamic_weights), locked_joints=robot.dynamic_locked_joints,
-                           **robot.dynamic_options)
-        except SpecError as error:   # a value refused by __post_init__: name the profile's field
-            raise SpecError(robot.profile_path, f"dynamic_options.{error.field}", error.problem) from None
-        except (TypeError, ValueError) as error:
-            raise SpecError(robot.profile_path, "dynamic_options", f"a value of the wrong type: {error}") from None
-        return replace(defaults, **changes)
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Where the knots are."""
+
+    knots: tuple[int, ...] | None = field(default=None, metadata={"doc": "knots per segment (each >= 2); none: ceil(duration / dt) each"})
+    dt: float = number(0.06, 0.0, 0.5, "s: knot spacing when knots is none", open_low=True)
+
+    def __post_init__(self):
+        validate(self)
+        if self.knots is not None:
+            if isinstance(self.knots, (str, bytes)) or not all(isinstance(k, int) and not isinstance(k, bool) for k in self.knots):
+                raise SpecError("Discretisation", "knots", f"expected a list of integers, got {self.knots!r}")
+            if any(not 2 <= k <= 100_000 for k in self.knots):
+                raise SpecError("Discretisation", "knots", f"every segment needs 2 to 100000 knots, got {list(self.knots)}")
+            object.__setattr__(self, "knots", tuple(self.knots))
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Contact models and the barriers on their forces."""
+
+    friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}),
+                                          metadata={"doc": "Coulomb μ per surface name, each in (0, 2]; others use default_friction"})
+    default_friction: float = number(DEFAULT_FRICTION, 0.0, 2.0, "μ of a surface not in friction", open_low=True)
+    friction_facets: int = number(4, 4, 32, "facets of the inner linearised friction cone (even)", integer=True, even=True)
+    friction_margin: float = number(0.1, 0.0, 1.0, "fraction of μ kept free in the cone barrier (the checks use μ)", open_high=True)
+    normal_force_margin: float = number(3e-3, 0.0, 1.0, "× body weight: least normal force of every contact in the cone barrier", open_high=True)
+    cop_margin: float = number(0.1, 0.0, 1.0, "fraction of the sole half-extents kept free of the centre of pressure", open_high=True)
+    damping: float = number(20.0, 0.0, 1e3, "1/s: Baumgarte velocity gain (stable iff damping·dt < 2)")
+    stiffness: float = number(44.0, 0.0, 1e5, "1/s²: Baumgarte position gain (stable iff stiffness·dt² < 4 - 2 damping·dt)")
+    inverse_damping: float = number(0.0, 0.0, 1.0, "damping of the contact dynamics' J M⁻¹ Jᵀ (Crocoddyl's JMinvJt_damping)")
+
+    def __post_init__(self):
+        validate(self)
+        friction = self.friction
+        if not isinstance(friction, Mapping):
+            raise SpecError("ContactOptions", "friction", f"expected a table of surface = μ, got {friction!r}")
+        for name, mu in friction.items():
+            problem = Range(0.0, 2.0, open_low=True).problem(mu)
+            if problem:
+                raise SpecError("ContactOptions", f"friction.{name}", problem)
+        object.__setattr__(self, "friction", MappingProxyType(dict(friction)))
 
     def mu(self, surface_name: str) -> float:
         return float(self.friction.get(surface_name, self.default_friction))
 
+
+@dataclass(frozen=True)
+class LimitOptions:
+    """Joint and torque limits as the solve sees them."""
+
+    joint_margin: float = number(0.08, 0.0, 0.5, "rad kept from each joint position limit (less where the standing pose is closer)")
+    velocity_fraction: float = number(0.9, 0.0, 1.0, "fraction of the joint speed limits in the limit barrier", open_low=True)
+    torque_fraction: float = number(1.0, 0.0, 1.0, "fraction of the torque limits in the control box", open_low=True)
+    torque_barrier_fraction: float = number(0.95, 0.0, 1.0, "fraction of those where the fddp solver's torque barrier acts", open_low=True)
+
+    def __post_init__(self):
+        validate(self)
+
+
+@dataclass(frozen=True)
+class CollisionOptions:
+    """Keeping the robot off the obstacles."""
+
+    enabled: bool = flag(True, "coal-distance barriers between the robot's collision geometry and the obstacles")
+    region_barrier: bool = flag(True, "keep planned frames not in contact in boxes inside their IRIS regions")
+    margin: float = number(0.02, 0.0, 0.5, "m: distance below which the collision barrier acts")
+    activation: float = number(0.10, 0.0, 1.0, "m: pairs this close at a knot's configuration get a barrier there (>= margin)", open_low=True)
+    rounds: int = number(2, 0, 10, "times the pairs are re-chosen at a solution, continuing if that adds any", integer=True)
+    samples: int = number(1, 0, 10, "configurations between two knots that get the barrier too", integer=True)
+
+    def __post_init__(self):
+        validate(self)
+        if self.margin > self.activation:
+            raise SpecError("CollisionOptions", "activation", f"{self.activation} m is below margin {self.margin} m: "
+                                                               "pairs must get their barrier before it acts")
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """The robot model the solve uses."""
+
+    locked_joints: tuple[str, ...] = field(default=(), metadata={"doc": "joints held at their standing value (profile: dynamic_locked_joints)"})
+    armature: float = number(0.05, 0.0, 10.0, "kg·m²: least reflected rotor inertia of every actuated joint")
+
+    def __post_init__(self):
+        validate(self)
+        if isinstance(self.locked_joints, (str, bytes)) or not all(isinstance(n, str) for n in self.locked_joints):
+            raise SpecError("ModelOptions", "locked_joints", f"expected a list of joint names, got {self.locked_joints!r}")
+        object.__setattr__(self, "locked_joints", tuple(self.locked_joints))
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """The solver, its guess, budget and stopping tests."""
+
+    method: str = choice("auto", ("auto", "boxfddp", "fddp"), "boxfddp (torque box), fddp (torque barrier), auto: fddp where boxfddp stalls")
+    initial_guess: str = choice("ik", ("ik", "static", "best"), "ik (IK of the Bézier references), static (standing pose), best (both)")
+    max_iterations: int = number(300, 1, 100_000, "iteration budget, the warm-up's included", integer=True)
+    time_limit_s: float = number(600.0, 0.0, 86_400.0, "s: wall-time budget, checked after every iteration", open_low=True)
+    threads: int = number(2, 1, 256, "Crocoddyl's OpenMP threads over the nodes (the iterates do not depend on it)", integer=True)
+    stop_threshold: float = number(1e-5, 0.0, 1e3, "FDDP's own stop (th_stop): absolute expected improvement")
+    regularisation_growth: float = number(1e3, 1.0, 1e6, "factor FDDP's regularisation grows by after a step of at most 1 %", open_low=True)
+    relative_stop: float = number(2e-3, 0.0, 1.0, "stop at a feasible iterate whose expected improvement is below this × cost (0: off)", open_high=True)
+    plateau_window: int = number(10, 0, 1000, "also stop when the cost fell by less than relative_stop × cost over this many iterations (0: off)", integer=True)
+    warmup_scale: float = number(1e-3, 0.0, 1.0, "friction, CoP and contact-velocity weights × this in the first solve (1: no warm-up)", open_low=True)
+    warmup_relative_stop: float = number(5e-2, 0.0, 1.0, "relative_stop of the warm-up", open_high=True)
+
+    def __post_init__(self):
+        validate(self)
+
+
+#: The groups of DynamicOptions: name -> class.
+GROUPS = MappingProxyType({"discretisation": Discretisation, "contacts": ContactOptions, "limits": LimitOptions,
+                           "collision": CollisionOptions, "model": ModelOptions, "solver": SolverOptions,
+                           "weights": DynamicWeights})
+
+
+@dataclass(frozen=True)
+class DynamicOptions:
+    """How the dynamic stage discretises, weighs and solves (paper IV-C); see the module docstring."""
+
+    discretisation: Discretisation = Discretisation()
+    contacts: ContactOptions = ContactOptions()
+    limits: LimitOptions = LimitOptions()
+    collision: CollisionOptions = CollisionOptions()
+    model: ModelOptions = ModelOptions()
+    solver: SolverOptions = SolverOptions()
+    weights: DynamicWeights = DynamicWeights()
+
+    def __post_init__(self):
+        for name, cls in GROUPS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise SpecError("DynamicOptions", name, f"expected a {cls.__name__}, got {getattr(self, name)!r}")
+
+    @classmethod
+    def for_robot(cls, robot, changes: Mapping[str, Any] | None = None) -> "DynamicOptions":
+        """The defaults with the robot profile's `[dynamic_weights]` (the paper tuned its weights per
+        robot too), `dynamic_locked_joints` and `[dynamic_options]`, then `changes` (as for `updated`).
+        A bad name or value in the profile is a SpecError naming the profile and the field."""
+        profile = {"weights": dict(robot.dynamic_weights), "model": {"locked_joints": list(robot.dynamic_locked_joints)}}
+        try:
+            options = cls().updated(profile)
+        except SpecError as error:   # dynamic_weights.<name> or dynamic_locked_joints
+            key = "dynamic_locked_joints" if error.field.startswith("model.") else "dynamic_" + error.field
+            raise SpecError(robot.profile_path, key, error.problem) from None
+        if "weights" in robot.dynamic_options or "model" in robot.dynamic_options:
+            raise SpecError(robot.profile_path, "dynamic_options", "weights and locked joints have their own keys "
+                                                                   "([dynamic_weights], dynamic_locked_joints)")
+        try:
+            options = options.updated(robot.dynamic_options)
+        except SpecError as error:
+            raise SpecError(robot.profile_path, f"dynamic_options.{error.field}", error.problem) from None
+        return options.updated(changes or {})
+
+    def updated(self, changes: Mapping[str, Any]) -> "DynamicOptions":
+        """These options with `changes`: nested ({"collision": {"margin": 0.03}}) or dotted
+        ({"collision.margin": 0.03}) group.field names; a SpecError names an unknown or bad one."""
+        groups = {}
+        for group, values in nested(changes).items():
+            if group not in GROUPS:
+                raise SpecError("DynamicOptions", group, f"unknown option{_hint(group)} (groups: {', '.join(GROUPS)})")
+            if not isinstance(values, Mapping):
+                raise SpecError("DynamicOptions", group, f"expected a table of {GROUPS[group].__name__} fields, got {values!r}")
+            current = getattr(self, group)
+            known = {f.name for f in fields(current)}
+            for name in values:
+                if name not in known:
+                    raise SpecError("DynamicOptions", f"{group}.{name}", f"unknown option (known: {', '.join(sorted(known))})")
+            values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items()}
+            try:
+                groups[group] = replace(current, **values)
+            except SpecError as error:
+                raise SpecError("DynamicOptions", f"{group}.{error.field}", error.problem) from None
+        return replace(self, **groups)
+
     def to_dict(self) -> dict:
-        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("weights", "friction")}
-        out["knots"] = list(self.knots) if self.knots is not None else None
-        out["friction"] = dict(self.friction)
-        out["locked_joints"] = list(self.locked_joints)
-        out["weights"] = asdict(self.weights)
+        """Nested plain values (JSON and TOML ready); `DynamicOptions().updated(d)` gives them back."""
+        out = {}
+        for group in GROUPS:
+            values = {}
+            for item in fields(getattr(self, group)):
+                value = getattr(getattr(self, group), item.name)
+                values[item.name] = dict(value) if isinstance(value, Mapping) else list(value) if isinstance(value, tuple) else value
+            out[group] = values
         return out
 
     @classmethod
     def from_dict(cls, data: Mapping) -> "DynamicOptions":
-        data = dict(data)
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise SpecError("DynamicOptions", sorted(unknown)[0], f"unknown option (known: {', '.join(sorted(known))})")
-        weights = data.pop("weights", None)
-        if data.get("knots") is not None:
-            data["knots"] = tuple(int(k) for k in data["knots"])
-        options = cls(**data)
-        if weights is not None:
-            options = replace(options, weights=DynamicWeights(**weights))
-        return options
+        return cls().updated(data)
+
+
+def nested(changes: Mapping[str, Any]) -> dict:
+    """{"a.b": 1, "c": {"d": 2}} -> {"a": {"b": 1}, "c": {"d": 2}} (one level of groups)."""
+    out: dict = {}
+    for key, value in changes.items():
+        group, dot, name = str(key).partition(".")
+        if dot:
+            out.setdefault(group, {})[name] = value
+        elif isinstance(value, Mapping):
+            out.setdefault(group, {}).update(value)
+        else:
+            out[group] = value
+    return out
+
+
+def _hint(name: str) -> str:
+    """' (did you mean group.name?)' when `name` is a field of a group."""
+    for group, cls in GROUPS.items():
+        if name in {f.name for f in fields(cls)}:
+            return f" (did you mean {group}.{name}?)"
+    return ""
+
+
+def option_rows() -> list[tuple[str, str, str, str]]:
+    """(group.field, default, range, doc) of every option: what docs/formats.md lists."""
+    rows = []
+    defaults = DynamicOptions()
+    for group in GROUPS:
+        for item in fields(getattr(defaults, group)):
+            check = item.metadata.get("check")
+            allowed = (str(check) if isinstance(check, Range) else "true, false" if check is bool
+                       else ", ".join(check) if isinstance(check, tuple) else "")
+            value = getattr(getattr(defaults, group), item.name)
+            default = (f"{value:g}" if isinstance(value, float) and not math.isnan(value) else
+                       "none" if value is None else str(dict(value) if isinstance(value, Mapping) else list(value)
+                                                 if isinstance(value, tuple) else value).lower())
+            rows.append((f"{group}.{item.name}", default, allowed, item.metadata["doc"]))
+    return rows

@@ -141,11 +141,11 @@ def set_cost_weight(owner, name: str, weight: float) -> None:
 
 def knots_per_segment(kin_plan, options: DynamicOptions) -> tuple[int, ...]:
     segments = kin_plan.sequence.segments
-    if options.knots is not None:
-        if len(options.knots) != len(segments):
-            raise SpecError("DynamicOptions", "knots", f"{len(options.knots)} knot counts for {len(segments)} segments")
-        return tuple(int(k) for k in options.knots)
-    return tuple(max(2, int(math.ceil(s.duration / options.dt - 1e-9))) for s in segments)
+    if options.discretisation.knots is not None:
+        if len(options.discretisation.knots) != len(segments):
+            raise SpecError("DynamicOptions", "knots", f"{len(options.discretisation.knots)} knot counts for {len(segments)} segments")
+        return tuple(int(k) for k in options.discretisation.knots)
+    return tuple(max(2, int(math.ceil(s.duration / options.discretisation.dt - 1e-9))) for s in segments)
 
 
 def build_nodes(kin_plan, options: DynamicOptions) -> tuple[Node, ...]:
@@ -175,12 +175,12 @@ def check_contact_gains(options: DynamicOptions, dt: float, segment: int) -> Non
     Under the symplectic Euler step the contact error e and its rate v follow
     v' = (1 - kd dt) v - kp dt e, e' = e + dt v': stable iff kd dt < 2 and kp dt² < 4 - 2 kd dt.
     Beyond that FDDP stalls at once (measured at dt 0.08 s with the default gains)."""
-    kd, kp = options.contact_damping, options.contact_stiffness
+    kd, kp = options.contacts.damping, options.contacts.stiffness
     if kd * dt < 2.0 and kp * dt**2 < 4.0 - 2.0 * kd * dt:
         return
-    field = "contact_damping" if kd * dt >= 2.0 else "contact_stiffness"
+    field = "contacts.damping" if kd * dt >= 2.0 else "contacts.stiffness"
     raise SpecError("DynamicOptions", field,
-                    f"segment {segment + 1}: knots {dt:.3f} s apart with contact_damping {kd:g} /s and contact_stiffness "
+                    f"segment {segment + 1}: knots {dt:.3f} s apart with contacts.damping {kd:g} /s and contacts.stiffness "
                     f"{kp:g} /s² make the discretised contacts unstable (needs kd·dt < 2 and kp·dt² < 4 - 2 kd·dt): "
                     "use more knots or lower gains")
 
@@ -236,11 +236,11 @@ class ProblemBuilder:
 
     def __init__(self, kin_plan, robot, scene, options: DynamicOptions, shapes=None):
         """`shapes`: the robot's collision shapes (collision.robot_shapes), when already built."""
-        if options.solver == "auto":   # plan_dynamic builds one problem per solver; alone, "auto" starts with BoxFDDP
-            options = replace(options, solver="boxfddp")
+        # plan_dynamic builds one problem per solver; alone, "auto" starts with BoxFDDP
+        self.method = "boxfddp" if options.solver.method == "auto" else options.solver.method
         self.kin, self.robot, self.scene, self.options = kin_plan, robot, scene, options
         self.w = options.weights
-        self.model, self.contact_ids = model_with_soles(robot, options.armature)
+        self.model, self.contact_ids = model_with_soles(robot, options.model.armature)
         self.state = crocoddyl.StateMultibody(self.model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
@@ -254,8 +254,8 @@ class ProblemBuilder:
         self.sole_offset = {f: data.oMf[self.contact_ids[f]].translation - data.oMf[robot.frame_ids[f]].translation
                             for f in FEET}
         self.q_posture = self.x0.copy()
-        self.u_limit = options.torque_limit_fraction * np.asarray(robot.torque_limit, dtype=float)
-        if not (options.collision and scene.obstacles):
+        self.u_limit = options.limits.torque_fraction * np.asarray(robot.torque_limit, dtype=float)
+        if not (options.collision.enabled and scene.obstacles):
             shapes = ()
         self.shapes = robot_shapes(robot) if shapes is None else tuple(shapes)
         self.obstacles = obstacle_shapes(scene) if self.shapes else ()
@@ -283,11 +283,11 @@ class ProblemBuilder:
         """The joint-limit barrier's bounds: lower and upper positions (rad; joint_limit_margin inside
         the limits, but never excluding the standing pose: Valkyrie stands with its neck at a limit)
         and speeds (rad/s; velocity_limit_fraction of the limits)."""
-        margin = self.options.joint_limit_margin
+        margin = self.options.limits.joint_margin
         standing = self.x0[7: self.model.nq]
         lower = np.minimum(self.robot.position_lower + margin, standing)
         upper = np.maximum(self.robot.position_upper - margin, standing)
-        return lower, upper, self.options.velocity_limit_fraction * np.asarray(self.robot.velocity_limit)
+        return lower, upper, self.options.limits.velocity_fraction * np.asarray(self.robot.velocity_limit)
 
     def _limits(self, costs):
         nv = self.model.nv
@@ -315,15 +315,15 @@ class ProblemBuilder:
                       crocoddyl.ActivationModelWeightedQuad(weights), contact=True)
             if not forces:
                 continue
-            mu = (1.0 - self.options.friction_margin) * self.options.mu(surface.name)
-            cone = crocoddyl.FrictionCone(R, mu, self.options.friction_facets, True,
-                                          self.options.normal_force_margin * self.robot.mass * 9.81)
+            mu = (1.0 - self.options.contacts.friction_margin) * self.options.contacts.mu(surface.name)
+            cone = crocoddyl.FrictionCone(R, mu, self.options.contacts.friction_facets, True,
+                                          self.options.contacts.normal_force_margin * self.robot.mass * 9.81)
             self._add(costs, f"friction_{frame}",
                       crocoddyl.ResidualModelContactFrictionCone(self.state, self.contact_ids[frame], cone, self.nu),
                       self.w.friction * self.weight_scale, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
                       contact=True)
             if frame in FEET:
-                half = np.asarray(self.robot.sole_half_extents[frame]) * (1.0 - self.options.cop_margin)
+                half = np.asarray(self.robot.sole_half_extents[frame]) * (1.0 - self.options.contacts.cop_margin)
                 support = crocoddyl.CoPSupport(R, 2.0 * half)
                 self._add(costs, f"cop_{frame}",
                           crocoddyl.ResidualModelContactCoPPosition(self.state, self.contact_ids[frame], support, self.nu),
@@ -369,8 +369,8 @@ class ProblemBuilder:
     def _control(self, costs):
         activation = crocoddyl.ActivationModelWeightedQuad(1.0 / self.u_limit**2)
         self._add(costs, "control", crocoddyl.ResidualModelControl(self.state, self.nu), self.w.control, activation)
-        if self.options.solver == "fddp":   # torque limits as a barrier when the solver has no control box
-            bound = self.options.torque_barrier_fraction * self.u_limit
+        if self.method == "fddp":   # torque limits as a barrier when the solver has no control box
+            bound = self.options.limits.torque_barrier_fraction * self.u_limit
             self._add(costs, "torque_limits", crocoddyl.ResidualModelControl(self.state, self.nu), self.w.torque_limits,
                       crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(-bound, bound)))
 
@@ -387,21 +387,21 @@ class ProblemBuilder:
     def _collision(self, costs, pairs, between_pairs, interval: float):
         """Barriers on the collision `pairs` at the knot and on `between_pairs` at collision_samples
         configurations evenly spaced over the `interval` (s) before it (see DynamicOptions)."""
-        samples = self.options.collision_samples
+        samples = self.options.collision.samples
         for name, chosen, lookback in [("collision", pairs, 0.0)] + [
                 (f"collision_between_{j}", between_pairs, interval * j / (samples + 1)) for j in range(1, samples + 1)]:
             if not chosen:
                 continue
             # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
             residual = distance_residual(self.state, self.nu, self.shapes, self.obstacles, chosen,
-                                         self.options.collision_margin, lookback)
-            bounds = crocoddyl.ActivationBounds(np.full(len(chosen), self.options.collision_margin), np.full(len(chosen), BIG))
+                                         self.options.collision.margin, lookback)
+            bounds = crocoddyl.ActivationBounds(np.full(len(chosen), self.options.collision.margin), np.full(len(chosen), BIG))
             self._add(costs, name, residual, self.w.collision, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
     def _between(self, pairs_per_node, index: int) -> tuple[tuple, float]:
         """The pairs with a barrier between knots index-1 and index (those with one at both knots) and
         that interval (s): none after an impulse node or at the first knot (no time passes before them)."""
-        if index == 0 or self.nodes[index - 1].kind != "running" or not self.options.collision_samples:
+        if index == 0 or self.nodes[index - 1].kind != "running" or not self.options.collision.samples:
             return (), 0.0
         shared = set(map(tuple, pairs_per_node[index])) & set(map(tuple, pairs_per_node[index - 1]))
         return tuple(sorted(shared)), float(self.nodes[index - 1].dt)
@@ -409,7 +409,7 @@ class ProblemBuilder:
     # ---------------------------------------------------------------- contacts
     def _contacts(self, node: Node):
         contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
-        gains = np.array([self.options.contact_stiffness, self.options.contact_damping])
+        gains = np.array([self.options.contacts.stiffness, self.options.contacts.damping])
         refs = self.references
         for frame in node.contacts:
             fid = self.contact_ids[frame]
@@ -439,7 +439,7 @@ class ProblemBuilder:
         given per node as `pairs_per_node` (lists of (shape index, obstacle index))."""
         nodes = self.nodes
         times = np.array([n.t for n in nodes])
-        boxes = {f: frame_boxes(self.kin, f, times) for f in FRAMES} if self.options.region_barrier and self.scene.obstacles else {}
+        boxes = {f: frame_boxes(self.kin, f, times) for f in FRAMES} if self.options.collision.region_barrier and self.scene.obstacles else {}
         self.boxes = {f: box for f, box in boxes.items() if box is not None}
         if pairs_per_node is None:
             pairs_per_node = self.pairs_at(collision_configurations)
@@ -449,11 +449,11 @@ class ProblemBuilder:
             models.append(model)
             contact_costs.append(costs)
         problem = crocoddyl.ShootingProblem(self.x0, models[:-1], models[-1])
-        problem.nthreads = int(self.options.threads)   # Crocoddyl's default is one thread per core
+        problem.nthreads = int(self.options.solver.threads)   # Crocoddyl's default is one thread per core
         surfaces = {(j, f): s for j, contacts in enumerate(self.kin.planned.contacts) for f, s in contacts.items()}
         return DynamicProblem(problem=problem, nodes=nodes, model=self.model, state=self.state, actuation=self.actuation,
                               contact_frame_ids=dict(self.contact_ids), x0=self.x0, references=self.references,
-                              planned_frame_ids=dict(self.robot.frame_ids), surfaces=surfaces, solver=self.options.solver,
+                              planned_frame_ids=dict(self.robot.frame_ids), surfaces=surfaces, solver=self.method,
                               **self._pair_fields(pairs_per_node, contact_costs))
 
     def rebuild(self, dp: DynamicProblem, pairs_per_node) -> DynamicProblem:
@@ -507,11 +507,11 @@ class ProblemBuilder:
             self._region_barrier(costs, node, index)
         total, contact_costs = costs.built()
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(node), total, self.options.contact_inverse_damping, True)
-        if self.options.solver == "boxfddp":
+            self.state, self.actuation, self._contacts(node), total, self.options.contacts.inverse_damping, True)
+        if self.method == "boxfddp":
             dmodel.u_lb, dmodel.u_ub = -self.u_limit, self.u_limit
         model = crocoddyl.IntegratedActionModelEuler(dmodel, node.dt)
-        if self.options.solver == "boxfddp" and not terminal_node:
+        if self.method == "boxfddp" and not terminal_node:
             model.u_lb, model.u_ub = -self.u_limit, self.u_limit
         return model, contact_costs
 
@@ -523,8 +523,8 @@ class ProblemBuilder:
     def pairs_within(self, distances, within: float | None = None) -> list[list]:
         """Per node, the pairs whose distance in `distances` (from pair_distances) is below `within` m
         (default, and at most: collision_activation)."""
-        within = self.options.collision_activation if within is None else within
-        if within > self.options.collision_activation:
+        within = self.options.collision.activation if within is None else within
+        if within > self.options.collision.activation:
             raise ValueError("pairs_within: pair_distances is exact only below collision_activation")
         everything = self._every_pair()
         return [[everything[k] for k in np.flatnonzero(d < within)] if d is not None else [] for d in distances]
@@ -552,7 +552,7 @@ class ProblemBuilder:
                 continue
             pin.forwardKinematics(self.model, data, configurations[index])
             # exact below the largest threshold asked of pairs_within (farther pairs get a lower bound)
-            distances = np.asarray(probe.distances(data, self.options.collision_activation))
+            distances = np.asarray(probe.distances(data, self.options.collision.activation))
             for foot in node.contacts:
                 if foot in FEET:
                     distances[resting[(node.segment, foot)]] = np.inf

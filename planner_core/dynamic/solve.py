@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import SolverError
 from . import _riccati   # Crocoddyl's FDDP solvers with the backward pass compiled for this CPU
+from .options import SolverOptions
 
 #: Feasibility gap (Crocoddyl's ffeas) below which an iterate counts as dynamically feasible.
 FEASIBLE_GAP = 1e-9
@@ -127,7 +128,7 @@ def solver_of(dp):
     return dp.fddp
 
 
-def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=None,
+def run_solver(dp, xs0, us0, options: SolverOptions, progress: Progress | None = None, cancel=None,
                deadline: float | None = None, offset: int = 0) -> SolveOutcome:
     """Solve `dp.problem` with the solver it was built for, from (xs0, us0), within
     options.max_iterations and the deadline."""
@@ -164,9 +165,9 @@ def run_solver(dp, xs0, us0, options, progress: Progress | None = None, cancel=N
     return SolveOutcome(status, xs, us, iterations, cost, gap, tuple(monitor.history), time.perf_counter() - start)
 
 
-def run_warmup(dp, xs0, us0, options, progress: Progress | None = None, cancel=None, deadline: float | None = None,
+def run_warmup(dp, xs0, us0, options: SolverOptions, progress: Progress | None = None, cancel=None, deadline: float | None = None,
                offset: int = 0) -> SolveOutcome:
-    """The warm-up (DynamicOptions.warmup_scale): `run_solver` with the contact barriers scaled down,
+    """The warm-up (SolverOptions.warmup_scale): `run_solver` with the contact barriers scaled down,
     until feasible and stationary by the relative stop at warmup_relative_stop. The weights are the
     built ones again afterwards, and the outcome's cost is the full problem's at its iterate."""
     dp.scale_contact_costs(options.warmup_scale)
