@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from planner_core.dynamic import DynamicOptions, DynamicPlan, DynamicWeights, plan_dynamic
-from planner_core.dynamic.problem import build_nodes, surface_rotation
+from planner_core.dynamic.layout import surface_rotation
+from planner_core.dynamic.nodes import build_nodes
 from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
 from planner_core.errors import SpecError
 from planner_core.robot import load_robot
@@ -271,19 +272,21 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     and the cost reported is the full problem's, also when the budget ends inside the warm-up."""
     from planner_core.dynamic import solve_with_pair_refinement
     from planner_core.dynamic.initial import ik_configurations, ik_guess
-    from planner_core.dynamic.problem import ProblemBuilder, cost_weight
+    from planner_core.dynamic.costs import cost_weight
+    from planner_core.dynamic.layout import make_layout
+    from planner_core.dynamic.problem import build
 
     robot, scene, kin = setup
     options = OPTIONS.updated({"collision.rounds": 0})
-    builder = ProblemBuilder(kin, robot, scene, options)
-    dp = builder.build()
-    xs0, us0 = ik_guess(dp, ik_configurations(builder, robot))
+    layout = make_layout(kin, robot, scene, options, "boxfddp")
+    dp = build(layout, [[] for _ in layout.nodes])
+    xs0, us0 = ik_guess(dp, ik_configurations(layout))
     names = {name.rsplit("_", 1)[0] for _, name, _ in dp.contact_costs}
     assert names == {"friction", "cop", "contact_velocity"}
     built = [cost_weight(owner, name) for owner, name, _ in dp.contact_costs]
 
     def solve(**changes):
-        return solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options.updated({"solver": changes}), None, None,
+        return solve_with_pair_refinement(layout, lambda: (dp, xs0, us0), options.updated({"solver": changes}), None, None,
                                           float("inf"), 0)[1]
 
     outcome = solve()
@@ -324,18 +327,20 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     and continues: the final problem has a barrier on every pair within the activation distance there."""
     from planner_core.dynamic import solve_with_pair_refinement
     from planner_core.dynamic.initial import ik_configurations, ik_guess
-    from planner_core.dynamic.problem import ProblemBuilder
+    from planner_core.dynamic.collision import pairs_at
+    from planner_core.dynamic.layout import make_layout
+    from planner_core.dynamic.problem import build
     from planner_core.dynamic.solve import run_warmup
 
     robot, scene, kin = setup
     options = OPTIONS.updated({"collision.rounds": 1, "collision.margin": 0.1})   # every near pair counts as violated
-    builder = ProblemBuilder(kin, robot, scene, options)
-    configurations = ik_configurations(builder, robot)
-    dp = builder.build(pairs_per_node=[[] for _ in builder.nodes])
+    layout = make_layout(kin, robot, scene, options, "boxfddp")
+    configurations = ik_configurations(layout)
+    dp = build(layout, [[] for _ in layout.nodes])
     xs0, us0 = ik_guess(dp, configurations)
     first = run_warmup(dp, xs0, us0, options.solver)        # the refinement's first solve, deterministic
-    final, outcome = solve_with_pair_refinement(builder, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
-    expected = builder.pairs_at([x[: dp.model.nq] for x in first.xs])
+    final, outcome = solve_with_pair_refinement(layout, lambda: (dp, xs0, us0), options, None, None, float("inf"), 0)
+    expected = pairs_at(layout, [x[: dp.model.nq] for x in first.xs])
     assert dp.collision_pairs == 0 and sum(map(len, expected)) > 0
     assert all(set(e) <= set(f) for e, f in zip(expected, final.pairs_per_node))
     assert final.collision_pairs == sum(map(len, final.pairs_per_node))
@@ -343,7 +348,7 @@ def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     assert outcome.iterations <= options.solver.max_iterations
     assert np.all([np.all(np.isfinite(x)) for x in outcome.xs])
     # the nodes rebuilt in place are those a whole build makes: the same cost at every node
-    fresh = builder.build(pairs_per_node=final.pairs_per_node)
+    fresh = build(layout, final.pairs_per_node)
     assert final.problem is dp.problem and fresh.collision_pairs == final.collision_pairs
     assert len(fresh.contact_costs) == len(final.contact_costs)
     costs = []
@@ -358,10 +363,10 @@ def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
 
     real = stage.solve_with_pair_refinement
 
-    def boxfddp_stalls(builder, start, options, *args):
-        if builder.method != "boxfddp":
-            return real(builder, start, options, *args)
-        dp, outcome = real(builder, start, options.updated({"solver.max_iterations": 1}), *args)
+    def boxfddp_stalls(layout, start, options, *args):
+        if layout.method != "boxfddp":
+            return real(layout, start, options, *args)
+        dp, outcome = real(layout, start, options.updated({"solver.max_iterations": 1}), *args)
         return dp, replace(outcome, status="stalled")
 
     monkeypatch.setattr(stage, "solve_with_pair_refinement", boxfddp_stalls)
@@ -375,7 +380,7 @@ def test_auto_falls_back_to_fddp_where_boxfddp_stalls(setup, monkeypatch):
 def test_unstable_contact_gains_are_refused(setup):
     """The Baumgarte stability test agrees with the spectral radius of the discretised contact error
     dynamics, and a plan whose knots are too far apart for the gains is refused before any solve."""
-    from planner_core.dynamic.problem import check_contact_gains
+    from planner_core.dynamic.nodes import check_contact_gains
 
     rng = np.random.default_rng(3)
     decided = 0
@@ -468,8 +473,9 @@ def test_distance_residual_matches_coal_and_finite_differences(lookback):
     import crocoddyl
     import pinocchio as pin
 
-    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
-    from planner_core.dynamic.problem import model_with_soles
+    from planner_core.collision_shapes import obstacle_shapes, robot_shapes
+    from planner_core.dynamic.collision import distance_residual
+    from planner_core.dynamic.layout import model_with_soles
 
     robot = load_robot("g1")
     scene = load_scene("knee_knocker")
@@ -528,8 +534,9 @@ def test_bounded_distance_residual_gives_the_exact_barrier():
     import crocoddyl
     import pinocchio as pin
 
-    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
-    from planner_core.dynamic.problem import model_with_soles
+    from planner_core.collision_shapes import obstacle_shapes, robot_shapes
+    from planner_core.dynamic.collision import distance_residual
+    from planner_core.dynamic.layout import model_with_soles
 
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     model, _ = model_with_soles(robot)
@@ -616,7 +623,8 @@ def test_stacked_frame_residual_matches_crocoddyl_frame_translations():
 def test_distance_residual_rejects_bad_indices():
     import crocoddyl
 
-    from planner_core.dynamic.collision import distance_residual, obstacle_shapes, robot_shapes
+    from planner_core.collision_shapes import obstacle_shapes, robot_shapes
+    from planner_core.dynamic.collision import distance_residual
 
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     state = crocoddyl.StateMultibody(robot.model)

@@ -15,7 +15,9 @@ import pytest
 from planner_core.dynamic import DynamicOptions
 from planner_core.dynamic import _riccati
 from planner_core.dynamic.initial import ik_configurations, ik_guess
-from planner_core.dynamic.problem import ProblemBuilder
+from planner_core.dynamic.collision import pairs_at
+from planner_core.dynamic.layout import make_layout
+from planner_core.dynamic.problem import build, rebuild
 from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
@@ -26,7 +28,7 @@ RTOL = 1e-7
 
 
 def build_step(folder):
-    """The builder, problem and IK guess (controls inside the torque box) of a short G1 step."""
+    """The layout, problem and IK guess (controls inside the torque box) of a short G1 step."""
     robot = load_robot("g1")
     scene = load_scene("knee_knocker")
     path = folder / "step.seq.toml"
@@ -34,12 +36,12 @@ def build_step(folder):
     kin = synthetic_plan(path, scene, robot)
     planning = robot.with_locked_joints(robot.dynamic_locked_joints)
     options = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.method": "boxfddp"})
-    builder = ProblemBuilder(kin, planning, scene, options)
-    configurations = ik_configurations(builder, planning)
-    dp = builder.build(collision_configurations=configurations)
+    layout = make_layout(kin, planning, scene, options, "boxfddp")
+    configurations = ik_configurations(layout)
+    dp = build(layout, pairs_at(layout, configurations))
     xs, us = ik_guess(dp, configurations)
     us = [np.clip(u, m.u_lb, m.u_ub) for u, m in zip(us, dp.problem.runningModels)]
-    return builder, dp, xs, us
+    return layout, dp, xs, us
 
 
 @pytest.fixture(scope="module")
@@ -149,11 +151,11 @@ def test_a_kept_solver_remakes_its_twin_datas_for_rebuilt_nodes(tmp_path):
     them must be remade: it then takes the steps of a new solver that tries them in turn."""
     from planner_core.dynamic import solve
 
-    builder, dp, xs, us = build_step(tmp_path)
+    layout, dp, xs, us = build_step(tmp_path)
     solver = with_its_twin(solve.solver_of(dp), xs, us)
     rebuilt = [i for i, pairs in enumerate(dp.pairs_per_node) if pairs]
     assert len(rebuilt) >= 5
-    dp = builder.rebuild(dp, [[] for _ in dp.pairs_per_node])
+    dp = rebuild(layout, dp, [[] for _ in dp.pairs_per_node])
     assert solve.solver_of(dp) is solver
     with_its_twin(solver, xs, us)
     runs = []

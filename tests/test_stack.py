@@ -13,7 +13,10 @@ import pytest
 from planner_core.dynamic import DynamicOptions
 from planner_core.dynamic._stack import CostStack
 from planner_core.dynamic.initial import ik_configurations
-from planner_core.dynamic.problem import ProblemBuilder, cost_weight
+from planner_core.dynamic.collision import pairs_at
+from planner_core.dynamic.costs import cost_weight
+from planner_core.dynamic.layout import make_layout
+from planner_core.dynamic.problem import build
 from planner_core.kinematic import plan_kinematic
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
@@ -27,12 +30,12 @@ RTOL = 1e-10
 
 @pytest.fixture(scope="module")
 def built():
-    """(builder, problem) of the G1 crossing on coarse knots, collision pairs chosen at the IK guess."""
+    """(layout, problem) of the G1 crossing on coarse knots, collision pairs chosen at the IK guess."""
     robot, scene = load_robot("g1"), load_scene("knee_knocker")
     kin = plan_kinematic(scene, robot, load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot))
     coarse = DynamicOptions().updated({"discretisation.knots": [4] * 5, "contacts": {"damping": 1.0, "stiffness": 1.0}})   # (gains stable at 0.75 s)
-    builder = ProblemBuilder(kin, robot, scene, coarse)
-    return builder, builder.build(collision_configurations=ik_configurations(builder, robot))   # pairs near the sill
+    layout = make_layout(kin, robot, scene, coarse, "boxfddp")
+    return layout, build(layout, pairs_at(layout, ik_configurations(layout)))   # pairs near the sill
 
 
 @pytest.fixture(scope="module")
@@ -122,9 +125,9 @@ def test_collision_barriers_between_knots_sit_half_way_through_the_interval_befo
 
     from planner_core.dynamic.collision import distance_residual
 
-    builder, dp = built
+    layout, dp = built
     model, rng = dp.model, np.random.default_rng(7)
-    margin = builder.options.collision.margin
+    margin = layout.options.collision.margin
     checked = 0
     for n in range(1, len(dp.nodes) - 1):
         costs = node_costs(dp, n)[0]
@@ -145,7 +148,7 @@ def test_collision_barriers_between_knots_sit_half_way_through_the_interval_befo
         cost.calc(data, x, np.zeros(term.nu))
         kinematics = model.createData()
         pin.forwardKinematics(model, kinematics, pin.integrate(model, q_before, v * before.dt / 2))
-        probe = distance_residual(dp.state, term.nu, builder.shapes, builder.obstacles, shared)
+        probe = distance_residual(dp.state, term.nu, layout.shapes, layout.obstacles, shared)
         np.testing.assert_allclose(data.residual.r, probe.distances(kinematics, margin), rtol=0, atol=1e-6)   # GJK tolerance
         checked += 1
     assert checked >= 3

@@ -23,12 +23,14 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .collision import robot_shapes
+from ..collision_shapes import robot_shapes
+from .collision import pair_distances, pairs_at, pairs_within
 from .extract import contact_spans, joint_numbers, knots_from_solution, measure
 from .initial import ik_configurations, ik_guess, static_guess
 from .locked import full_joint_values, full_knots
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
-from .problem import ProblemBuilder
+from .layout import ProblemLayout, make_layout
+from .problem import build, rebuild
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
 from .solve import Progress, SolveOutcome, is_cancelled, run_solver, run_warmup, set_openmp_threads
 
@@ -38,14 +40,14 @@ __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "D
 _RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "cancelled": 4}
 
 
-def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicOptions, progress, cancel,
+def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOptions, progress, cancel,
                                deadline: float, offset: int):
     """Solve the problem `start()` gives from its guess, (dp, xs0, us0): the warm-up first (unless
     warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
     guess's configurations, which can be far from where the links go: after the warm-up, and then up to
     options.collision.rounds times after a solve, if the iterate brings a pair that has no barrier
     within collision_margin, add every pair within collision_activation of it, give the nodes whose
-    pairs changed new models (ProblemBuilder.rebuild: in place, the other nodes are kept), and continue
+    pairs changed new models (problem.rebuild: in place, the other nodes are kept), and continue
     from the iterate, within the same iteration budget and deadline. Returns the last problem and the
     combined outcome. The problem comes from `start` so that nothing outside holds it (see
     plan_dynamic)."""
@@ -57,11 +59,11 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
         remaining = options.solver.max_iterations - outcome.iterations
         if outcome.status in ("cancelled", "time_limit") or remaining < 1:
             break
-        merged = _pairs_near(builder, dp, outcome.xs, options) if options.collision.rounds > 0 else None
+        merged = _pairs_near(layout, dp, outcome.xs, options) if options.collision.rounds > 0 else None
         if merged is None and full_solves > 0:
             break
         if merged is not None:
-            dp = builder.rebuild(dp, merged)
+            dp = rebuild(layout, dp, merged)
         outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options.solver, max_iterations=remaining), progress,
                                           cancel, deadline, offset + outcome.iterations))
         full_solves += 1
@@ -70,15 +72,15 @@ def solve_with_pair_refinement(builder: ProblemBuilder, start, options: DynamicO
     return dp, outcome
 
 
-def _pairs_near(builder: ProblemBuilder, dp, xs, options: DynamicOptions) -> list | None:
+def _pairs_near(layout: ProblemLayout, dp, xs, options: DynamicOptions) -> list | None:
     """The problem's pairs plus every pair within collision_activation at the iterate `xs`, or None
     when every pair within collision_margin there already has a barrier."""
     configurations = [x[: dp.model.nq] for x in xs]
-    distances = builder.pair_distances(configurations)
-    violated = builder.pairs_within(distances, options.collision.margin)
+    distances = pair_distances(layout, configurations)
+    violated = pairs_within(layout, distances, options.collision.margin)
     if all(set(v) <= set(old) for v, old in zip(violated, dp.pairs_per_node)):
         return None
-    return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, builder.pairs_within(distances))]
+    return [sorted(set(old) | set(new)) for old, new in zip(dp.pairs_per_node, pairs_within(layout, distances))]
 
 
 def _preference(outcome: SolveOutcome) -> tuple[int, float]:
@@ -95,16 +97,15 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
                  cancel=None) -> DynamicPlan:
     """Solve the dynamic stage for `kin_plan` (see the module docstring)."""
     options = DynamicOptions.for_robot(robot) if options is None else options
-    set_openmp_threads(1)   # Eigen's products stay on one thread (DESIGN.md pitfall); the node loops use options.threads
+    set_openmp_threads(1)   # Eigen's products stay on one thread (see set_openmp_threads); the node loops use solver.threads
     started = time.perf_counter()
     deadline = started + options.solver.time_limit_s
     planning = robot.with_locked_joints(options.model.locked_joints) if options.model.locked_joints else robot
     need_ik = options.solver.initial_guess in ("ik", "best") or (options.collision.enabled and bool(scene.obstacles))
     shapes = robot_shapes(planning) if scene.obstacles else ()     # for every problem and the report
-    builders = {solver: ProblemBuilder(kin_plan, planning, scene, replace(options, solver=replace(options.solver, method=solver)), shapes)
-                for solver in _solvers(options)}
-    configurations = ik_configurations(next(iter(builders.values())), planning) if need_ik else None
-    build_seconds = time.perf_counter() - started      # the builders and the IK guess so far
+    layouts = {solver: make_layout(kin_plan, planning, scene, options, solver, shapes) for solver in _solvers(options)}
+    configurations = ik_configurations(next(iter(layouts.values()))) if need_ik else None
+    build_seconds = time.perf_counter() - started      # the layouts and the IK guess so far
 
     def start(solver: str, guess: str):
         """A problem for `solver` with the pairs near the guess's configurations, and the guess. Each
@@ -113,7 +114,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
         one while another was alive took 10 s instead of 1-1.5 s (measured)."""
         nonlocal build_seconds
         begin = time.perf_counter()
-        dp = builders[solver].build(collision_configurations=configurations)
+        dp = build(layouts[solver], pairs_at(layouts[solver], configurations))
         build_seconds += time.perf_counter() - begin
         xs0, us0 = static_guess(dp) if guess == "static" else ik_guess(dp, configurations)
         return dp, xs0, us0
@@ -122,11 +123,11 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     outcomes, chosen, dp = {}, None, None
     offset = 0
     for guess in guesses:
-        for solver, builder in builders.items():
+        for solver, layout in layouts.items():
             if is_cancelled(cancel) and outcomes:
                 break
             key = (guess, solver)
-            solved, outcomes[key] = solve_with_pair_refinement(builder, lambda: start(solver, guess), builder.options,
+            solved, outcomes[key] = solve_with_pair_refinement(layout, lambda: start(solver, guess), options,
                                                                progress, cancel, deadline, offset)
             offset += outcomes[key].iterations
             if chosen is None or _preference(outcomes[key]) < _preference(outcomes[chosen]):

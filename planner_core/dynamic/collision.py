@@ -1,28 +1,25 @@
-"""Collision geometry for the dynamic stage and a Crocoddyl residual of coal distances.
+"""The collision barrier of the dynamic stage: a Crocoddyl residual of coal distances, and which
+(robot shape, obstacle) pairs get it at which node.
 
-Robot side: the collision geometry of `robot.collision_model`, each mesh replaced by its convex hull
-(coal.Convex, so that coal returns signed distances and witness normals when penetrating). A joint
-whose links have no collision geometry at all (Valkyrie's model ships only two foot boxes) gets the
-convex hulls of its visual meshes instead, so the barrier covers the whole body. Obstacle side: one
-coal.Convex per scene obstacle (its vertices).
-
-`distance_residual` is one scalar per (robot shape, obstacle) pair: the signed distance (m). Its
-Jacobian is -n^T J_p, n the unit normal from the robot's witness point p to the obstacle and J_p the
-world-frame linear Jacobian of p moving with its joint. It is compiled (`_distance.cpp`, built by
-setup.py): Crocoddyl 3.2.1's Python package has no pair-collision residual, and the same residual
-written in Python cost 51 µs per pair against 4.4 µs compiled (G1, 152 pairs; measured), 0.5-0.7 s
-per FDDP iteration of the G1 crossing. It is still only attached to knots where it can matter.
+`distance_residual` is one scalar per (robot shape, obstacle) pair of planner_core.collision_shapes:
+the signed distance (m). Its Jacobian is -n^T J_p, n the unit normal from the robot's witness point p
+to the obstacle and J_p the world-frame linear Jacobian of p moving with its joint. It is compiled
+(`_distance.cpp`, built by setup.py): Crocoddyl 3.2.1's Python package has no pair-collision
+residual, and the same residual written in Python cost 51 µs per pair against 4.4 µs compiled. It is
+only attached to the pairs that can matter: those within collision.activation at a node's
+configuration (`pairs_at`), skipping a foot's shapes on an obstacle whose top that foot stands on.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import coal
 import crocoddyl  # noqa: F401  (loads libcrocoddyl, which _distance links against)
 import numpy as np
 import pinocchio as pin
+
+from ..sequence import FEET
 
 try:
     from . import _distance
@@ -30,60 +27,8 @@ except ImportError as error:  # an editable checkout that was never built (setup
     raise ImportError("planner_core.dynamic._distance, the compiled collision residual, is not built: "
                       "run `pip install -e .` in the project folder (it needs a C++17 compiler)") from error
 
-
-@dataclass(frozen=True, eq=False)
-class RobotShape:
-    name: str
-    joint: int
-    placement: pin.SE3          # geometry frame in its joint frame
-    shape: object               # coal.CollisionGeometry (Convex, Box, Sphere, Cylinder, ...)
-    from_visual: bool
-
-
-def _convex(geometry):
-    if isinstance(geometry, (coal.BVHModelOBBRSS, coal.BVHModelBase)) or hasattr(geometry, "buildConvexHull"):
-        mesh = geometry.clone() if hasattr(geometry, "clone") else geometry
-        mesh.buildConvexHull(True, "Qt")
-        return mesh.convex
-    return geometry
-
-
-def robot_shapes(robot) -> tuple[RobotShape, ...]:
-    """Convex collision shapes of the robot (see the module docstring)."""
-    shapes = []
-    covered = set()
-    for obj in robot.collision_model.geometryObjects:
-        shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry), False))
-        covered.add(int(obj.parentJoint))
-    for obj in robot.visual_model.geometryObjects:
-        if int(obj.parentJoint) in covered or int(obj.parentJoint) == 0:
-            continue
-        geometry = obj.geometry
-        if hasattr(geometry, "buildConvexHull") and hasattr(obj, "meshScale"):
-            scale = np.asarray(obj.meshScale, dtype=float)
-            if np.allclose(scale, 1.0):
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(geometry), True))
-            else:
-                convex = convex_hull(np.asarray(geometry.vertices(), dtype=float) * scale)
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), convex, True))
-    return tuple(shapes)
-
-
-def convex_hull(points: np.ndarray):
-    """coal.Convex hull of a point set (n × 3)."""
-    vector = coal.StdVec_Vec3s()
-    for point in np.asarray(points, dtype=float):
-        vector.append(point)
-    return coal.Convex.convexHull(vector, False, "")
-
-
-def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
-    """(name, coal.Convex) per scene obstacle, in world coordinates."""
-    out = []
-    for obstacle in scene.obstacles:
-        vertices = np.ascontiguousarray(obstacle.vertices, dtype=float)
-        out.append((obstacle.name, convex_hull(vertices)))
-    return tuple(out)
+if TYPE_CHECKING:
+    from .layout import ProblemLayout
 
 
 def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: float = math.inf, lookback: float = 0.0):
@@ -96,3 +41,76 @@ def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: flo
     return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
                                            [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs],
                                            float(exact_below), float(lookback))
+
+
+def every_pair(layout: "ProblemLayout") -> list[tuple[int, int]]:
+    return [(i, j) for i in range(len(layout.shapes)) for j in range(len(layout.obstacles))]
+
+
+def pairs_at(layout: "ProblemLayout", configurations, within: float | None = None) -> list[list]:
+    """Per node, the (shape index, obstacle index) pairs closer than `within` m (default:
+    collision.activation) at the given configurations (one q per node), skipping a foot on a surface
+    of that obstacle."""
+    return pairs_within(layout, pair_distances(layout, configurations), within)
+
+
+def pairs_within(layout: "ProblemLayout", distances, within: float | None = None) -> list[list]:
+    """Per node, the pairs whose distance in `distances` (from pair_distances) is below `within` m
+    (default, and at most: collision.activation)."""
+    activation = layout.options.collision.activation
+    within = activation if within is None else within
+    if within > activation:
+        raise ValueError("pairs_within: pair_distances is exact only below collision.activation")
+    everything = every_pair(layout)
+    return [[everything[k] for k in np.flatnonzero(d < within)] if d is not None else [] for d in distances]
+
+
+def pair_distances(layout: "ProblemLayout", configurations) -> list:
+    """Per node, the signed distance (m) of every (shape, obstacle) pair at its configuration (a
+    lower bound beyond collision.activation), +inf for a foot's shapes on an obstacle whose top that
+    foot stands on (the contact, not a collision); None at impulse and terminal nodes and without
+    shapes or configurations."""
+    out = [None for _ in layout.nodes]
+    if not layout.shapes or configurations is None:
+        return out
+    everything = every_pair(layout)
+    model = layout.model
+    probe = distance_residual(layout.state, layout.nu, layout.shapes, layout.obstacles, everything)
+    shape_of = np.array([i for i, _ in everything])
+    obstacle_of = np.array([j for _, j in everything])
+    foot_shapes = {f: np.array([s.joint in subtree(model, model.frames[layout.robot.frame_ids[f]].parentJoint)
+                                for s in layout.shapes]) for f in FEET}
+    # a sole resting on an obstacle's top is the contact, not a collision
+    resting = {(j, foot): foot_shapes[foot][shape_of] & supports(layout.scene, surface)[obstacle_of]
+               for j, contacts in enumerate(layout.kin.planned.contacts) for foot, surface in contacts.items() if foot in FEET}
+    data = model.createData()
+    for index, node in enumerate(layout.nodes):
+        if node.kind != "running":
+            continue
+        pin.forwardKinematics(model, data, configurations[index])
+        # exact below the largest threshold asked of pairs_within (farther pairs get a lower bound)
+        distances = np.asarray(probe.distances(data, layout.options.collision.activation))
+        for foot in node.contacts:
+            if foot in FEET:
+                distances[resting[(node.segment, foot)]] = np.inf
+        out[index] = distances
+    return out
+
+
+def supports(scene, surface) -> np.ndarray:
+    """Per scene obstacle, whether `surface` lies on its top (the obstacle reaches the surface's plane)."""
+    level = float(surface.point @ surface.normal) - 1e-3
+    return np.array([np.max(obs.vertices @ surface.normal) >= level for obs in scene.obstacles])
+
+
+def subtree(model: pin.Model, joint: int) -> set[int]:
+    """`joint` and every joint below it (for a foot frame's joint: the foot's own links)."""
+    joints = {joint}
+    for j in range(1, model.njoints):
+        k = j
+        while k > 0:
+            if k == joint:
+                joints.add(j)
+                break
+            k = model.parents[k]
+    return joints

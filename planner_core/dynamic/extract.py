@@ -9,7 +9,8 @@ import pinocchio as pin
 
 from ..knots import along
 from ..sequence import FEET, FRAMES, HANDS
-from .collision import distance_residual, obstacle_shapes
+from ..collision_shapes import obstacle_shapes
+from .collision import distance_residual
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
 
 GRAVITY = 9.81

@@ -18,14 +18,15 @@ import pinocchio as pin
 
 from ..ik import FrameFollower
 
-def ik_configurations(builder, robot) -> np.ndarray:
+
+def ik_configurations(layout) -> np.ndarray:
     """One configuration per node (len(nodes) × nq) following the references (planner_core.ik),
-    within the joint bounds and speeds of the builder's limit barrier (ProblemBuilder.joint_bounds)."""
-    lower, upper, speed = builder.joint_bounds()
-    steps = np.array([0.0] + [node.dt if node.kind == "running" else 0.0 for node in builder.nodes[:-1]])
-    q0 = builder.x0[:builder.model.nq]
-    follower = FrameFollower(robot, builder.model, q0)
-    return follower.follow(q0, builder.references, [node.contacts for node in builder.nodes], bounds=(lower, upper),
+    within the joint bounds and speeds of the limit barrier (layout.ProblemLayout.joint_bounds)."""
+    lower, upper, speed = layout.joint_bounds
+    steps = np.array([0.0] + [node.dt if node.kind == "running" else 0.0 for node in layout.nodes[:-1]])
+    q0 = layout.x0[:layout.model.nq]
+    follower = FrameFollower(layout.robot, layout.model, q0)
+    return follower.follow(q0, dict(layout.references), [node.contacts for node in layout.nodes], bounds=(lower, upper),
                            max_change=steps[:, None] * speed[None, :])
 
 
