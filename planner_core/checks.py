@@ -15,6 +15,7 @@ class Check:
     tolerance: float
     detail: str = ""
     frame: str = ""
+    information: bool = False    # a figure reported, not a pass/fail check (always passed)
 
     @classmethod
     def at_most(cls, name: str, value: float, tolerance: float, detail: str = "", frame: str = "") -> "Check":
@@ -41,11 +42,15 @@ class Report:
         raise KeyError((name, frame))
 
     def rows(self) -> list[tuple[str, str, str, str, str]]:
-        return [(c.name, c.frame, "ok" if c.passed else "FAIL", f"{c.value:.3g}", f"{c.tolerance:.3g}") for c in self.checks]
+        return [(c.name, c.frame, _verdict(c), f"{c.value:.3g}", f"{c.tolerance:.3g}") for c in self.checks]
 
     def table(self) -> str:
         lines = [f"{'check':<28}{'frame':<7}{'worst':>12}{'tolerance':>12}  result"]
         for c in self.checks:
-            verdict = "ok" if c.passed else f"FAIL {c.detail}".rstrip()
+            verdict = f"FAIL {c.detail}".rstrip() if not c.passed else _verdict(c)
             lines.append(f"{c.name:<28}{c.frame:<7}{c.value:>12.3g}{c.tolerance:>12.3g}  {verdict}")
         return "\n".join(lines)
+
+
+def _verdict(check: Check) -> str:
+    return "info" if check.information else ("ok" if check.passed else "FAIL")

@@ -1,11 +1,10 @@
 """Convex collision shapes of a robot and of a scene's obstacles (coal), shared by the dynamic stage's
-barrier and the independent verification.
+barrier, the independent verification and the simulation.
 
-Robot side: the collision geometry of `robot.collision_model`, each mesh replaced by its convex hull
-(coal.Convex, so that coal returns signed distances and witness normals when penetrating). A joint
-whose links have no collision geometry at all (Valkyrie's model ships only two foot boxes) gets the
-convex hulls of its visual meshes instead, so that the whole body is covered. Obstacle side: one
-coal.Convex per scene obstacle (its vertices, world coordinates).
+Robot side: every geometry object of `robot.collision_model` (the URDF's collision geometry completed
+with visual hulls, planner_core.robot.collision_geometry), each mesh replaced by its convex hull
+(coal.Convex, so that coal returns signed distances and witness normals when penetrating).
+Obstacle side: one coal.Convex per scene obstacle (its vertices, world coordinates).
 """
 
 from __future__ import annotations
@@ -15,6 +14,8 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 import pinocchio as pin
+
+from .robot.collision_geometry import HULL_SUFFIX, convex
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,42 +28,28 @@ class RobotShape:
 
 
 def _convex(geometry):
-    if isinstance(geometry, (coal.BVHModelOBBRSS, coal.BVHModelBase)) or hasattr(geometry, "buildConvexHull"):
-        mesh = geometry.clone() if hasattr(geometry, "clone") else geometry
+    if isinstance(geometry, coal.BVHModelBase):
+        mesh = geometry.clone()
         mesh.buildConvexHull(True, "Qt")
         return mesh.convex
     return geometry
 
 
 def robot_shapes(robot) -> tuple[RobotShape, ...]:
-    """Convex collision shapes of the robot (see the module docstring)."""
-    shapes = []
-    covered = set()
-    for obj in robot.collision_model.geometryObjects:
-        shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry), False))
-        covered.add(int(obj.parentJoint))
-    for obj in robot.visual_model.geometryObjects:
-        if int(obj.parentJoint) in covered or int(obj.parentJoint) == 0:
-            continue
-        geometry = obj.geometry
-        if hasattr(geometry, "buildConvexHull") and hasattr(obj, "meshScale"):
-            scale = np.asarray(obj.meshScale, dtype=float)
-            if np.allclose(scale, 1.0):
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(geometry), True))
-            else:
-                convex = convex_hull(np.asarray(geometry.vertices(), dtype=float) * scale)
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), convex, True))
-    return tuple(shapes)
+    """Convex collision shapes of the robot (see the module docstring); `from_visual` marks the visual
+    hulls. The simulation and any other consumer of the robot's collision geometry calls this."""
+    return tuple(
+        RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry),
+                   obj.name.endswith(HULL_SUFFIX))
+        for obj in robot.collision_model.geometryObjects
+    )
 
 
-def convex_hull(points: np.ndarray):
-    """coal.Convex hull of a point set (n × 3)."""
-    vector = coal.StdVec_Vec3s()
-    for point in np.asarray(points, dtype=float):
-        vector.append(point)
-    return coal.Convex.convexHull(vector, False, "")
+def shape_vertices(shape) -> np.ndarray | None:
+    """Vertices (n × 3, m, shape frame) of a convex shape, None for a primitive (box, sphere, ...)."""
+    return np.asarray(shape.points(), dtype=float) if isinstance(shape, coal.ConvexBase) else None
 
 
 def obstacle_shapes(scene) -> tuple[tuple[str, object], ...]:
     """(name, coal.Convex) per scene obstacle, in world coordinates."""
-    return tuple((obstacle.name, convex_hull(np.ascontiguousarray(obstacle.vertices, dtype=float))) for obstacle in scene.obstacles)
+    return tuple((obstacle.name, convex(np.ascontiguousarray(obstacle.vertices, dtype=float))) for obstacle in scene.obstacles)

@@ -33,10 +33,13 @@ class FrameFollower:
     """IK for one robot model, kept between calls (cached standing orientations and frame table).
 
     `model` may be a copy of robot.model with frames appended (the planned frame ids stay valid).
+    `extra` adds frames to follow: name -> (model frame id, weight, the planned frame whose contacts
+    are its contacts); `follow` then takes references for those names too.
     The Gauss-Newton steps run compiled (_ik.cpp), on a pin.Data of their own per call.
     """
 
-    def __init__(self, robot, model: pin.Model | None = None, q_standing: np.ndarray | None = None):
+    def __init__(self, robot, model: pin.Model | None = None, q_standing: np.ndarray | None = None,
+                 extra: Mapping[str, tuple[int, float, str]] | None = None):
         self.robot = robot
         self.model = robot.model if model is None else model
         data = self.model.createData()
@@ -46,8 +49,12 @@ class FrameFollower:
         self.lower = robot.position_lower
         self.upper = robot.position_upper
         # the compiled kernel's frame table: id, weight, keeps its standing rotation; the rotations side by side
-        self._frames = np.array([[robot.frame_ids[f], FRAME_WEIGHTS[f], f in self.rotations] for f in FRAMES], dtype=float)
-        self._rotations = np.hstack([self.rotations.get(f, np.eye(3)) for f in FRAMES])
+        self.extra = dict(extra or {})
+        self.names = FRAMES + tuple(self.extra)
+        self.owner = {**{f: f for f in FRAMES}, **{name: owner for name, (_, _, owner) in self.extra.items()}}
+        self._frames = np.array([[robot.frame_ids[f], FRAME_WEIGHTS[f], f in self.rotations] for f in FRAMES]
+                                + [[fid, weight, False] for fid, weight, _ in self.extra.values()], dtype=float)
+        self._rotations = np.hstack([self.rotations.get(f, np.eye(3)) for f in self.names])
 
     def solve(self, q: np.ndarray, references: Mapping[str, np.ndarray], contacts=(), iterations: int = IK_ITERATIONS,
               bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
@@ -66,8 +73,9 @@ class FrameFollower:
 
     def _follow(self, q_start, references, contacts, bounds, max_change, iterations: int) -> np.ndarray:
         count = len(references[FRAMES[0]])
-        targets = np.hstack([np.asarray(references[f], dtype=float).reshape(count, 3) for f in FRAMES])
-        in_contact = np.array([[f in (contacts[k] if len(contacts) else ()) for f in FRAMES] for k in range(count)], dtype=float)
+        targets = np.hstack([np.asarray(references[f], dtype=float).reshape(count, 3) for f in self.names])
+        in_contact = np.array([[self.owner[f] in (contacts[k] if len(contacts) else ()) for f in self.names]
+                               for k in range(count)], dtype=float)
         lower, upper = (self.lower, self.upper) if bounds is None else bounds
         joints = self.model.nv - 6
         change = np.full((count, joints), np.inf) if max_change is None else np.array(max_change, dtype=float)

@@ -35,6 +35,9 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
                 for f, tr in plan.trajectories.items()
             },
             "frame_regions": {f: list(ids) for f, ids in plan.frame_regions.items()},
+            # hand targets projected onto the surfaces they hold (sequence.HandContact), per segment
+            "hand_contacts": [{hand: {"written": c.written.tolist(), "point": c.point.tolist()} for hand, c in contacts.items()}
+                              for contacts in plan.planned.hand_contacts],
             "timings_s": dict(plan.timings_s),
             "solvers": dict(plan.solvers),
             "status": plan.status.value,

@@ -3,7 +3,10 @@
 A sequence is a list of segments; in each, every planned frame is *fixed* (does not move), *motion*
 (reaches a target at the segment's end) or *free* (left to the optimiser). Targets are world
 positions (m); foot targets are *sole* points on a contact surface, turned into ankle-frame targets
-by the robot's ankle height along that surface's normal; `"auto"` knee targets follow their foot.
+by the robot's ankle height along that surface's normal; `"auto"` knee targets follow their foot. A
+hand target near a surface (within the hand's clearance + HAND_HOLD_TOL) holds it: for a robot with a
+contact patch on that hand, the target is projected onto the surface's face (planner_core.surfaces) and
+the hand frame planned at the patch's depth above it, so that the patch touches the surface.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
 from .scene import Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
+from .surfaces import project_onto_face, surface_face
 
 AUTO = "auto"
 #: A foot target must lie this close (m) to a contact surface.
@@ -197,7 +201,9 @@ class PlannedSequence:
 
     `targets[j][f]` is frame f's world target (m) at the end of segment j (motion frames only; feet
     already offset to the ankle). `contacts[j][f]` is the surface frame f touches while fixed in
-    segment j. `start[f]` are the standing frame positions at the scene's start.
+    segment j. `start[f]` are the standing frame positions at the scene's start. `hand_contacts[j][h]`
+    says where hand h's target of segment j was projected to hold its surface (HandContact; hands of a
+    robot with contact patches only).
     """
 
     sequence: MotionSequence
@@ -205,6 +211,17 @@ class PlannedSequence:
     targets: tuple[Mapping[str, np.ndarray], ...]
     contacts: tuple[Mapping[str, Surface], ...]
     approach: tuple[Mapping[str, np.ndarray], ...]
+    hand_contacts: tuple[Mapping[str, "HandContact"], ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class HandContact:
+    """A hand target that holds a surface: `written`, the sequence's target (world m), and `point`, where
+    the hand's contact patch touches: `written` projected onto the surface's face, EDGE_MARGIN inside its
+    edges (planner_core.surfaces). The planned hand frame's target is `point` + patch depth × normal."""
+
+    written: np.ndarray
+    point: np.ndarray
 
 
 def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequence:
@@ -214,11 +231,12 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
     standing_knee_offset = {knee: start[knee] - start[foot] for knee, foot in FOOT_OF.items()}
     position = dict(start)
     surface_of: dict[str, Surface | None] = {f: (scene_ground(scene, start[f], robot, f) if f in FEET else None) for f in FRAMES}
-    targets, contacts, approach = [], [], []
+    targets, contacts, approach, projected = [], [], [], []
     for j, segment in enumerate(sequence.segments):
         field = f"segments[{j}].motion"
         segment_targets: dict[str, np.ndarray] = {}
         segment_approach: dict[str, np.ndarray] = {}
+        segment_projected: dict[str, HandContact] = {}
         for frame in FRAMES:
             value = segment.motion.get(frame)
             if value is None or isinstance(value, str):
@@ -235,6 +253,11 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
                 surface, distance = nearest_surface(scene, target)
                 holds = surface is not None and distance <= robot.clearance[frame] + HAND_HOLD_TOL
                 surface_of[frame] = surface if holds else None
+                patch = robot.hand_patches.get(frame)
+                if holds and patch is not None:   # the patch onto the surface, the frame behind it
+                    point = project_onto_face(target, surface, surface_face(scene, surface))
+                    segment_projected[frame] = HandContact(frozen_array(target), frozen_array(point))
+                    target = point + patch.depth * np.asarray(surface.normal)
             segment_targets[frame] = target
         for knee, foot in FOOT_OF.items():
             if is_auto(segment.motion.get(knee)):
@@ -256,9 +279,10 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
         targets.append(MappingProxyType(segment_targets))
         contacts.append(MappingProxyType(segment_contacts))
         approach.append(MappingProxyType(segment_approach))
+        projected.append(MappingProxyType(segment_projected))
     return PlannedSequence(
         sequence=sequence, start=MappingProxyType(start), targets=tuple(targets),
-        contacts=tuple(contacts), approach=tuple(approach),
+        contacts=tuple(contacts), approach=tuple(approach), hand_contacts=tuple(projected),
     )
 
 

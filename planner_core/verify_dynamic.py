@@ -3,8 +3,9 @@
 Nothing here uses the solver's models or residuals: dynamics are re-derived with Pinocchio's RNEA and
 frame Jacobians, friction and centre of pressure from the reported wrenches with the true (circular)
 cone and the robot profile's sole rectangle, slip from frame velocities, drift and sole pose (height
-and tilt against the surface) from placements, clearance with coal on geometry built here from the
-robot's collision model, at the knots and every knots.SAMPLE_SPACING_S between them. Only the
+and tilt against the surface) from placements, clearance, contact depth and the hands' contact
+patches with coal (planner_core.verify_contacts: the robot's collision geometry and, independently, its
+visual meshes' hulls), at the knots and every knots.SAMPLE_SPACING_S between them. Only the
 physical model is shared: the robot's Pinocchio model with the armature (rotor inertia) the plan says
 it used.
 
@@ -21,12 +22,11 @@ from __future__ import annotations
 
 from typing import Mapping
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from .checks import Check, Report
-from .knots import SAMPLE_SPACING_S, along
+from .verify_contacts import CLEARANCE_MARGIN, contact_checks
 
 GRAVITY = 9.81
 FEET = ("LF", "RF")
@@ -40,7 +40,7 @@ TOL_JOINT_LIMIT = 1e-3       # rad
 TOL_FRICTION = 1e-3          # × body weight
 TOL_COP = 1e-3               # m outside the sole rectangle
 TOL_SLIP = 0.01              # m/s
-TOL_PENETRATION = 0.01       # m
+TOL_SPIN = 0.1               # rad/s of a sole in contact: its toe, 10 cm out, then moves 1 cm/s (TOL_SLIP)
 TOL_FREE_FORCE = 1e-9        # N: wrench rows of a frame not in contact
 TOL_TARGET = 0.03            # m
 TOL_DRIFT = 0.01             # m a contact point may move from where its contact began
@@ -91,9 +91,10 @@ def _last_joint(model: pin.Model, joint: int) -> int:
 
 
 def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
-                   targets: Mapping | None = None) -> Report:
+                   targets: Mapping | None = None, clearance_margin: float = CLEARANCE_MARGIN) -> Report:
     """Run every check (see the module docstring). `targets` (optional) maps (segment end time, frame)
-    to a world position that the frame must reach within `target_tolerance`."""
+    to a world position that the frame must reach within `target_tolerance`; every link not in contact
+    keeps `clearance_margin` (m) from the obstacles."""
     p = _as_arrays(plan)
     t, q, v, tau, forces = p["t"], p["q"], p["v"], p["tau"], p["forces"]
     model = _physical_model(robot, p["armature"])
@@ -110,7 +111,7 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
     landing = {k for k in range(K) for s in spans if s["t0"] > t[0] + 1e-9 and abs(t[k] - s["t0"]) < 1e-9}
 
     # Kinematics per knot: frame placements, Jacobians, velocities.
-    fids = {f: robot.frame_ids[f] for f in FEET + HANDS}
+    fids = {f: robot.contact_frame_id(f) for f in FEET + HANDS}   # a hand's force acts at its contact patch
     rnea_worst, base_worst, integ_worst, jumps = 0.0, 0.0, 0.0, [0.0]
     slip, spin, friction, cop, free_force = 0.0, 0.0, 0.0, 0.0, 0.0
     drift, sole_height, sole_tilt = (0.0, ""), 0.0, 0.0
@@ -196,7 +197,6 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
     ratio = float(np.max(np.abs(tau) / np.asarray(robot.torque_limit)))
     joints = q[:, 7:]
     joint_violation = float(np.max(np.maximum(0.0, np.maximum(robot.position_lower - joints, joints - robot.position_upper))))
-    clearance, pair = _clearance(robot, scene, model, t, q)
     past, both = _ends_past(robot, scene, model, q, forces, spans, t)
     checks = [
         Check("rnea_torque", rnea_worst <= TOL_RNEA, rnea_worst, TOL_RNEA, "max |RNEA(q,v,a) - J^T f - tau| over actuated joints (N·m)"),
@@ -211,11 +211,11 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
               f"max distance (m) a contact point (sole centre, hand frame) moved from where its contact began, {drift[1] or 'none'}"),
         Check("sole_height", sole_height <= TOL_SOLE_HEIGHT, sole_height, TOL_SOLE_HEIGHT, "max |distance| (m) of a sole centre in contact from its surface plane"),
         Check("sole_tilt", sole_tilt <= TOL_SOLE_TILT, sole_tilt, TOL_SOLE_TILT, "max angle (rad) between a sole in contact and its surface"),
-        Check("foot_rotation_in_contact", True, spin, float("inf"), "max sole angular speed in contact (rad/s), informative"),
+        Check("foot_rotation_in_contact", spin <= TOL_SPIN, spin, TOL_SPIN, "max sole angular speed in contact (rad/s)"),
         Check("no_force_off_contact", free_force <= TOL_FREE_FORCE, free_force, TOL_FREE_FORCE, "N on frames not in contact"),
-        Check("clearance", clearance >= -TOL_PENETRATION, clearance, -TOL_PENETRATION,
-              f"min signed distance (m) at the knots and every {SAMPLE_SPACING_S:g} s between them, {pair}"),
-        Check("impulse_velocity_jump", True, max(jumps), float("inf"), "largest velocity change at a landing (rad/s), informative"),
+        *contact_checks(robot, scene, model, t, q, spans, forces, clearance_margin),
+        Check("impulse_velocity_jump", True, max(jumps), float("nan"), "largest velocity change at a landing (rad/s)",
+              information=True),
         Check("ends_past_obstacles", past, float(past), 1.0, "base and both soles beyond the obstacles crossed"),
         Check("ends_on_both_feet", both, float(both), 1.0, "both feet in contact and loaded at the end"),
     ]
@@ -230,59 +230,6 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
         checks.append(Check("contact_targets", worst <= target_tolerance, worst, target_tolerance,
                             f"m from the Bézier target at the segment end, worst {where}"))
     return Report(tuple(checks))
-
-
-def _convex(geometry):
-    if hasattr(geometry, "buildConvexHull"):
-        mesh = geometry.clone()
-        mesh.buildConvexHull(True, "Qt")
-        return mesh.convex
-    return geometry
-
-
-def _hull(points: np.ndarray):
-    vector = coal.StdVec_Vec3s()
-    for point in np.asarray(points, dtype=float):
-        vector.append(point)
-    return coal.Convex.convexHull(vector, False, "")
-
-
-def _robot_geometry(robot):
-    """(joint, placement, shape): collision geometry; joints without any get their visual meshes."""
-    out, covered = [], set()
-    for obj in robot.collision_model.geometryObjects:
-        out.append((int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry), obj.name))
-        covered.add(int(obj.parentJoint))
-    for obj in robot.visual_model.geometryObjects:
-        joint = int(obj.parentJoint)
-        if joint in covered or joint == 0 or not hasattr(obj.geometry, "buildConvexHull"):
-            continue
-        scale = np.asarray(obj.meshScale, dtype=float)
-        shape = _convex(obj.geometry) if np.allclose(scale, 1.0) else _hull(np.asarray(obj.geometry.vertices()) * scale)
-        out.append((joint, pin.SE3(obj.placement), shape, obj.name))
-    return out
-
-
-def _clearance(robot, scene, model, t, q) -> tuple[float, str]:
-    if not scene.obstacles:
-        return float("inf"), ""
-    shapes = _robot_geometry(robot)
-    obstacles = [(o.name, _hull(o.vertices)) for o in scene.obstacles]
-    data = model.createData()
-    request, result = coal.DistanceRequest(), coal.DistanceResult()
-    identity = coal.Transform3s()
-    best, pair = float("inf"), ""
-    for time, configuration in along(model, t, q):
-        pin.forwardKinematics(model, data, configuration)
-        for joint, placement, shape, name in shapes:
-            M = data.oMi[joint] * placement
-            transform = coal.Transform3s(M.rotation, M.translation)
-            for obstacle_name, obstacle in obstacles:
-                result.clear()
-                d = coal.distance(shape, transform, obstacle, identity, request, result)
-                if d < best:
-                    best, pair = float(d), f"{name}/{obstacle_name} at t={time:.3f} s"
-    return best, pair
 
 
 def _ends_past(robot, scene, model, q, forces, spans, t) -> tuple[bool, bool]:

@@ -11,7 +11,7 @@ from planner_core.robot import Robot, load_robot
 from planner_core.robot.model_files import ROBOT_PATH_ENV
 
 #: Robots whose model is not shipped with mcplan: the file each needs under the model search path.
-EXTERNAL_MODELS = {"valkyrie": "valkyrie/valkyrie.urdf", "ergocub": "ergoCub/ergoCub.urdf"}
+EXTERNAL_MODELS = {"valkyrie": "valkyrie/valkyrie_hands.urdf", "ergocub": "ergoCub/ergoCub.urdf"}
 ROBOT_NAMES = ("g1", "valkyrie", "ergocub", "talos")
 
 

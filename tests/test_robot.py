@@ -165,7 +165,7 @@ def test_missing_valkyrie_model_says_what_to_put_where(tmp_path, monkeypatch):
         load_robot("valkyrie", search_path=tmp_path)
     message = str(error.value)
     assert error.value.field == "urdf"
-    assert "valkyrie/valkyrie.urdf" in message and str(tmp_path) in message
+    assert "valkyrie/valkyrie_hands.urdf" in message and str(tmp_path) in message
     assert "--robot-path" in message and ROBOT_PATH_ENV in message
 
 

@@ -8,6 +8,8 @@ to the obstacle and J_p the world-frame linear Jacobian of p moving with its joi
 residual, and the same residual written in Python cost 51 µs per pair against 4.4 µs compiled. It is
 only attached to the pairs that can matter: those within collision.activation at a node's
 configuration (`pairs_at`), skipping a foot's shapes on an obstacle whose top that foot stands on.
+A hand holding an obstacle with its contact patch touches it: its shapes' barrier on that obstacle
+acts below HOLD_BOUND instead of the margin (`pair_lower_bounds`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import crocoddyl  # noqa: F401  (loads libcrocoddyl, which _distance links again
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET
+from ..sequence import FEET, HANDS
+from ..surfaces import surface_obstacle
 
 try:
     from . import _distance
@@ -41,6 +44,27 @@ def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: flo
     return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
                                            [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs],
                                            float(exact_below), float(lookback))
+
+
+#: Lower bound (m) of the barrier between a holding hand's shapes and the obstacle it holds: the patch
+#: touches (distance 0), the rest of the hand may not go deeper than this.
+HOLD_BOUND = -0.002
+
+
+def pair_lower_bounds(layout: "ProblemLayout", node, pairs) -> np.ndarray:
+    """Per (shape, obstacle) pair, the distance (m) below which its barrier acts at `node`:
+    collision.margin, or HOLD_BOUND for the shapes of a hand holding that obstacle with its patch."""
+    bounds = np.full(len(pairs), layout.options.collision.margin)
+    model = layout.model
+    for hand in HANDS:
+        if hand not in node.contacts or hand not in layout.robot.hand_patches:
+            continue
+        held = surface_obstacle(layout.scene, layout.kin.planned.contacts[node.segment][hand])
+        joints = subtree(model, model.frames[layout.contact_ids[hand]].parentJoint)
+        for index, (shape, obstacle) in enumerate(pairs):
+            if obstacle == held and layout.shapes[shape].joint in joints:
+                bounds[index] = HOLD_BOUND
+    return bounds
 
 
 def every_pair(layout: "ProblemLayout") -> list[tuple[int, int]]:

@@ -3,7 +3,8 @@
 A ContactModel6D at the sole centre of each foot in contact (the layout's sole frame, so friction and
 centre of pressure are taken about the sole) and a ContactModel3D at each hand in contact; both in
 LOCAL_WORLD_ALIGNED, so contact forces are world-axes forces on the robot, with Baumgarte gains
-towards the planned placement (a sole flat at its Bézier target, a hand at its point) so that the
+towards the planned placement (a sole flat at its Bézier target, a hand's contact patch on the
+surface it holds, NodeContext.contact_point) so that the
 discretised contacts do not drift. Where a contact is made, an impulse node joins every contact of
 the next segment (the landing velocity goes to zero there).
 """
@@ -27,7 +28,7 @@ def contact_models(ctx: NodeContext) -> crocoddyl.ContactModelMultiple:
         if frame in FEET:
             model = crocoddyl.ContactModel6D(layout.state, fid, ctx.sole_placement(frame), pin.LOCAL_WORLD_ALIGNED, layout.nu, gains)
         else:
-            model = crocoddyl.ContactModel3D(layout.state, fid, ctx.reference(frame), pin.LOCAL_WORLD_ALIGNED, layout.nu, gains)
+            model = crocoddyl.ContactModel3D(layout.state, fid, ctx.contact_point(frame), pin.LOCAL_WORLD_ALIGNED, layout.nu, gains)
         contacts.addContact(f"contact_{frame}", model)
     return contacts
 

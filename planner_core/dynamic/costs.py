@@ -22,10 +22,10 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET, FRAMES
+from ..sequence import FEET, FRAMES, HANDS
 from . import _frames   # the stacked frame-position residual (compiled)
 from . import _stack    # residual costs summed as one, their Gauss-Newton Hessian one product (compiled)
-from .collision import distance_residual
+from .collision import distance_residual, pair_lower_bounds
 from .layout import ProblemLayout
 from .nodes import Node
 
@@ -50,6 +50,16 @@ class NodeContext:
 
     def reference(self, frame: str) -> np.ndarray:
         return self.layout.references[frame][self.index]
+
+    def contact_point(self, hand: str) -> np.ndarray:
+        """Where hand `hand`'s contact point is held at this node (m): its patch on the surface it holds,
+        patch depth below the hand frame's reference along the surface normal; the reference itself for
+        a hand without a patch."""
+        patch = self.layout.robot.hand_patches.get(hand)
+        if patch is None:
+            return self.reference(hand)
+        surface = self.layout.kin.planned.contacts[self.node.segment][hand]
+        return self.reference(hand) - patch.depth * np.asarray(surface.normal, dtype=float)
 
     def sole_placement(self, foot: str) -> pin.SE3:
         """The planned sole frame at this node: the foot's reference, flat as when standing."""
@@ -167,7 +177,10 @@ def track_weight(ctx: NodeContext, frame: str, terminal: bool) -> float:
 def tracking(costs: NodeCosts, ctx: NodeContext, terminal: bool = False) -> None:
     layout, node, w = ctx.layout, ctx.node, ctx.layout.options.weights
     frame_ids = layout.robot.frame_ids
-    tracked = [(frame, track_weight(ctx, frame, terminal)) for frame in FRAMES if frame not in node.contacts]
+    # a hand holding with its patch: its frame, patch depth behind the patch along the normal, at its
+    # reference too, so that the patch's normal opposes the surface's (error ≈ depth × angle)
+    aligned = [(hand, w.hand_alignment) for hand in HANDS if hand in node.contacts and hand in layout.robot.hand_patches]
+    tracked = [(frame, track_weight(ctx, frame, terminal)) for frame in FRAMES if frame not in node.contacts] + aligned
     if tracked:   # one stacked residual, the frames' weights in its activation (see _frames.cpp)
         residual = _frames.FrameTranslationsResidual(layout.state, costs.nu, [frame_ids[f] for f, _ in tracked],
                                                       np.concatenate([ctx.reference(f) for f, _ in tracked]))
@@ -214,7 +227,7 @@ def collision(costs: NodeCosts, ctx: NodeContext) -> None:
             continue
         # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
         residual = distance_residual(layout.state, costs.nu, layout.shapes, layout.obstacles, chosen, margin, lookback)
-        bounds = crocoddyl.ActivationBounds(np.full(len(chosen), margin), np.full(len(chosen), BIG))
+        bounds = crocoddyl.ActivationBounds(pair_lower_bounds(layout, ctx.node, chosen), np.full(len(chosen), BIG))
         costs.add(name, residual, layout.options.weights.collision, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
 
@@ -225,5 +238,5 @@ def landing(costs: NodeCosts, ctx: NodeContext) -> None:
     for frame in sorted(new):
         fid = layout.contact_ids[frame]
         residual = (crocoddyl.ResidualModelFramePlacement(layout.state, fid, ctx.sole_placement(frame), 0) if frame in FEET
-                    else crocoddyl.ResidualModelFrameTranslation(layout.state, fid, ctx.reference(frame), 0))
+                    else crocoddyl.ResidualModelFrameTranslation(layout.state, fid, ctx.contact_point(frame), 0))
         costs.add(f"land_{frame}", residual, layout.options.weights.impulse_track)

@@ -18,16 +18,41 @@ import pinocchio as pin
 
 from ..ik import FrameFollower
 
+#: IK weight of a hand's contact patch (a planned hand frame's is planner_core.ik.FRAME_WEIGHTS'; the
+#: patch and the frame together set the hand's normal).
+PATCH_WEIGHT = 0.3
+
 
 def ik_configurations(layout) -> np.ndarray:
     """One configuration per node (len(nodes) × nq) following the references (planner_core.ik),
-    within the joint bounds and speeds of the limit barrier (layout.ProblemLayout.joint_bounds)."""
+    within the joint bounds and speeds of the limit barrier (layout.ProblemLayout.joint_bounds); a
+    hand's contact patch follows its references too (patch_references)."""
     lower, upper, speed = layout.joint_bounds
     steps = np.array([0.0] + [node.dt if node.kind == "running" else 0.0 for node in layout.nodes[:-1]])
     q0 = layout.x0[:layout.model.nq]
-    follower = FrameFollower(layout.robot, layout.model, q0)
-    return follower.follow(q0, dict(layout.references), [node.contacts for node in layout.nodes], bounds=(lower, upper),
+    patches = patch_references(layout)
+    extra = {f"patch_{hand}": (layout.contact_ids[hand], PATCH_WEIGHT, hand) for hand in patches}
+    follower = FrameFollower(layout.robot, layout.model, q0, extra)
+    references = {**layout.references, **{f"patch_{hand}": points for hand, points in patches.items()}}
+    return follower.follow(q0, references, [node.contacts for node in layout.nodes], bounds=(lower, upper),
                            max_change=steps[:, None] * speed[None, :])
+
+
+def patch_references(layout) -> dict[str, np.ndarray]:
+    """Per hand with a contact patch that holds a surface somewhere in the plan: where its patch
+    should be at each node (nodes × 3, m), patch depth below the hand frame's reference along the
+    normal of the surface it holds at that node, else of the nearest (in time) one it holds: the
+    hand approaches and leaves with its patch towards the surface."""
+    out = {}
+    for hand, patch in layout.robot.hand_patches.items():
+        held = [(node.t, np.asarray(layout.kin.planned.contacts[node.segment][hand].normal, dtype=float))
+                for node in layout.nodes if hand in node.contacts]
+        if not held:
+            continue
+        times = np.array([time for time, _ in held])
+        normals = np.array([held[int(np.argmin(np.abs(times - node.t)))][1] for node in layout.nodes])
+        out[hand] = layout.references[hand] - patch.depth * normals
+    return out
 
 
 def states_from_configurations(dp, configurations: np.ndarray) -> list[np.ndarray]:

@@ -105,7 +105,7 @@ def make_layout(kin_plan, robot, scene, options: DynamicOptions, method: str, sh
 def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
     """A copy of the robot's model with a frame at each foot's sole centre (soles.sole_frames) and at
     least `armature` (kg·m²) of reflected rotor inertia on every actuated joint; and the contact frame
-    id of every foot (its sole frame) and hand (its planned frame)."""
+    id of every foot (its sole frame) and hand (its contact patch, else its planned frame)."""
     model = pin.Model(robot.model)
     if armature:
         values = model.armature.copy()
@@ -116,7 +116,7 @@ def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
         ids[foot] = model.addFrame(pin.Frame(SOLE_FRAME.format(foot), joint, model.getFrameId(model.names[joint]),
                                              placement, pin.FrameType.OP_FRAME))
     for hand in HANDS:
-        ids[hand] = robot.frame_ids[hand]
+        ids[hand] = model.getFrameId(robot.model.frames[robot.contact_frame_id(hand)].name)
     return model, ids
 
 

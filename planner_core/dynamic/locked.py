@@ -53,7 +53,7 @@ def full_knots(robot, planning, q, v, a, tau, forces) -> tuple[np.ndarray, np.nd
         pin.updateFramePlacements(model, data)
         for frame in FEET + HANDS:
             wrench = forces[frame][k]
-            jacobian = pin.getFrameJacobian(model, data, robot.frame_ids[frame], pin.LOCAL_WORLD_ALIGNED)
+            jacobian = pin.getFrameJacobian(model, data, robot.contact_frame_id(frame), pin.LOCAL_WORLD_ALIGNED)
             generalized -= jacobian[: len(wrench)].T @ wrench
         tau_full[k, locked] = generalized[6 + locked]
     return q_full, v_full, tau_full

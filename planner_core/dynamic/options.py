@@ -90,6 +90,8 @@ class DynamicWeights:
     track_fixed: float = number(3e4, doc="fixed frames not in contact: torso, knees, hands held still (m)", **WEIGHT)
     track_knee: float = number(1e2, doc="knees, whose position follows from the hip and foot (m)", **WEIGHT)
     track_free: float = number(1e1, doc="frames left to the optimiser, towards the kinematic plan's choice (m)", **WEIGHT)
+    hand_alignment: float = number(3e4, doc="frame of a hand holding with its contact patch at its reference, "
+                                   "which turns the patch's normal against the surface's (m)", **WEIGHT)
     foot_rotation: float = number(1e3, doc="swing feet parallel to their stance orientation (rad)", **WEIGHT)
     torso_rotation: float = number(1e2, doc="torso at its standing orientation (rad)", **WEIGHT)
     posture: float = number(1e1, doc="joints towards the standing pose (rad)", **WEIGHT)

@@ -1,5 +1,6 @@
 """A profile's frames: `[extra_frames]` added to the model, `[frames]` mapping each planned frame to a
-model frame, and the check that each leg's knee–foot distance is constant (frames at joint origins)."""
+model frame, `[contact_patches]` (each hand's contact point on its surface), and the check that each
+leg's knee–foot distance is constant (frames at joint origins)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..spec import Fields
-from ..frames import FEET, FRAMES, KNEE_OF
-from .model import frame_positions, random_configurations
+from ..surfaces import plane_axes
+from ..frames import FEET, FRAMES, HANDS, KNEE_OF
+from .model import HandPatch, frame_positions, random_configurations
 
 #: Knee–foot distance spread (m) over random configurations above which the frame choice is rejected.
 CONSTANT_LENGTH_TOLERANCE = 1e-9
@@ -69,3 +71,46 @@ def knee_foot_lengths(root: Fields, model: pin.Model, frame_ids: dict[str, int],
                 f"the knee joint and of the first ankle joint)",
             )
     return {foot: float(values[0]) for foot, values in distances.items()}
+
+
+#: Keys of one `[contact_patches.HAND]` table.
+PATCH_KEYS = frozenset({"frame", "point", "normal"})
+#: Name of the frame added at each hand's contact patch (z axis: the patch's outward normal).
+PATCH_FRAME = "mcplan_patch_{}"
+#: How far (m) the planned hand frame may lie off its patch's normal line.
+PATCH_AXIS_TOLERANCE = 1e-3
+
+
+def add_contact_patches(root: Fields, model: pin.Model, frames: dict[str, str],
+                        clearance: dict[str, float]) -> dict[str, HandPatch]:
+    """`[contact_patches.LH] frame = FRAME, point = [m], normal = [unit]`: the point of a hand's real
+    surface that touches (in FRAME's coordinates) and its outward normal. A frame PATCH_FRAME is added
+    there (z axis = the normal). The planned hand frame must lie on the normal line behind the patch,
+    deeper than its clearance radius: standing at its clearance from a surface, the patch touches it."""
+    table = root.table_of("contact_patches", {})
+    table.reject_unknown(set(HANDS))
+    patches = {}
+    for hand in table.table:
+        fields = table.table_of(hand)
+        fields.reject_unknown(PATCH_KEYS)
+        parent_id = frame_id(fields, "frame", fields.string("frame"), model)
+        normal = fields.vector("normal", 3)
+        if not np.isclose(np.linalg.norm(normal), 1.0, atol=1e-6):
+            raise fields.error("normal", f"must be a unit vector (its norm is {np.linalg.norm(normal):.6f})")
+        parent = model.frames[parent_id]
+        local = pin.SE3(rotation_with_z(normal), fields.vector("point", 3))
+        placement = parent.placement * local
+        model.addFrame(pin.Frame(PATCH_FRAME.format(hand), parent.parentJoint, parent_id, placement, pin.FrameType.OP_FRAME))
+        planned = placement.actInv(model.frames[model.getFrameId(frames[hand])].placement.translation)
+        depth = -float(planned[2])
+        if np.linalg.norm(planned[:2]) > PATCH_AXIS_TOLERANCE or depth <= clearance[hand]:
+            raise fields.error("point", f"the planned frame {frames[hand]!r} is at {np.round(planned, 4).tolist()} m in the "
+                                        f"patch frame (z = normal): it must lie on the patch's normal line (within "
+                                        f"{1e3 * PATCH_AXIS_TOLERANCE:g} mm) deeper than its clearance {clearance[hand]} m")
+        patches[hand] = HandPatch(PATCH_FRAME.format(hand), depth)
+    return patches
+
+
+def rotation_with_z(normal: np.ndarray) -> np.ndarray:
+    """A rotation whose z axis is the unit vector `normal`."""
+    return np.column_stack([*plane_axes(normal), normal])

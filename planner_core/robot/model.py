@@ -32,6 +32,16 @@ class ReachOptions:
     seed: int = 0
 
 
+@dataclass(frozen=True)
+class HandPatch:
+    """A hand's contact patch: `frame`, the model frame at the touching point of the hand's surface (its
+    z axis the outward normal); `depth` (m), how far behind it, along the normal, the planned hand
+    frame lies (more than that frame's clearance radius)."""
+
+    frame: str
+    depth: float
+
+
 @dataclass(frozen=True, eq=False)
 class Robot:
     """A loaded robot profile. Never mutate `model`; create one `pin.Data` per thread (`create_data`).
@@ -40,7 +50,8 @@ class Robot:
     velocity (rad/s), torque (N·m). `sole_offset[f]` runs from foot frame f to the centre of its sole
     patch (m, world axes of `q0`); `sole_half_extents[f]` are the patch's half length (x) and half width
     (y) in the foot's axes. `clearance[f]` is the radius (m) of the link around planned frame f.
-    `source_digest` is the SHA-256 of the parsed profile (not its comments, nor the dynamic stage's keys:
+    `hand_patches[h]` is hand h's contact patch (HandPatch; a hand without one touches at its planned
+    frame). `source_digest` is the SHA-256 of the parsed profile (not its comments, nor the dynamic stage's keys:
     profile.NOT_DIGESTED) and of the model files as loaded: it keys derived caches.
     """
 
@@ -64,9 +75,16 @@ class Robot:
     sole_half_extents: Mapping[str, np.ndarray]
     clearance: Mapping[str, float]
     reach: ReachOptions
+    hand_patches: Mapping[str, HandPatch] = field(default_factory=lambda: MappingProxyType({}))
     dynamic_weights: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     dynamic_locked_joints: tuple[str, ...] = ()
     dynamic_options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    def contact_frame_id(self, frame: str) -> int:
+        """The model frame where planned frame `frame` touches: a hand's contact patch, if it has one,
+        else the planned frame itself."""
+        patch = self.hand_patches.get(frame)
+        return self.model.getFrameId(patch.frame) if patch is not None else self.frame_ids[frame]
 
     def create_data(self) -> pin.Data:
         return self.model.createData()

@@ -4,11 +4,14 @@ joints, adds frames, applies limit overrides and finds the standing pose.
 Profile fields (documented in docs/formats.md; robots/*.toml are commented examples):
   model = "example-robot-data:NAME"  or  urdf = "DIR/FILE.urdf" (searched in --robot-path, then
       $MCPLAN_ROBOT_PATH, then the profile's folder), package_dirs = [...] (relative to the URDF's folder)
+  collision_from_visual = [link names or patterns]  links whose visual meshes' convex hulls join their
+      collision geometry (links without any collision geometry always get them: collision_geometry.py)
   locked_joints = [names or shell patterns]   joints fixed at their standing value
   dynamic_locked_joints = [names or patterns]  joints the dynamic stage alone holds at their standing
       value (DynamicOptions.locked_joints): the kinematic stage and the plan keep them
   [extra_frames.NAME] parent = FRAME, xyz = [m], rpy = [rad]   fixed frames added to the model
   [frames] T, LF, RF, LK, RK, LH, RH = model frame names (feet and knees at joint origins)
+  [contact_patches.LH] frame, point = [m], normal = [unit]   where a hand's surface touches (frame_map.py)
   [standing] joints = {joint = rad}           the rest take 0; soles and torso are checked level
   [limits] position = {joint = [lo, hi]}, torque = {joint = N·m}, velocity = {joint = rad/s}
   [clearance] one radius (m) per planned frame
@@ -31,7 +34,8 @@ from ..errors import SpecError
 from ..frames import FRAMES
 from ..geometry import frozen_array
 from ..spec import Fields, read_toml
-from .frame_map import add_extra_frames, knee_foot_lengths, read_frames
+from .collision_geometry import complete_collision
+from .frame_map import add_contact_patches, add_extra_frames, knee_foot_lengths, read_frames
 from .joints import apply_limit_overrides, joint_selection, lock_joints, read_joint_values
 from .model import ReachOptions, Robot
 from .model_files import SearchPath, load_model, resolve_profile
@@ -39,8 +43,8 @@ from .soles import standing_pose
 
 #: Top-level keys of a robot profile.
 PROFILE_KEYS = frozenset({
-    "name", "description", "model", "urdf", "package_dirs", "locked_joints", "dynamic_locked_joints", "extra_frames",
-    "frames", "standing", "limits", "clearance", "reach", "dynamic_weights", "dynamic_options",
+    "name", "description", "model", "urdf", "package_dirs", "collision_from_visual", "locked_joints", "dynamic_locked_joints", "extra_frames",
+    "frames", "contact_patches", "standing", "limits", "clearance", "reach", "dynamic_weights", "dynamic_options",
 })
 #: Keys of `[standing]` and `[reach]`.
 STANDING_KEYS = frozenset({"joints"})
@@ -59,6 +63,7 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     clearance = _read_clearance(root.table_of("clearance"))
     reach = _read_reach(root.table_of("reach", {}))
     model, collision, visual, files = load_model(root, path, search_path)
+    collision = complete_collision(root, model, collision, visual)
     standing_fields = root.table_of("standing", {})
     standing = read_joint_values(standing_fields, "joints", model, allowed=set(STANDING_KEYS))
     model, collision, visual = lock_joints(root, model, collision, visual, standing)
@@ -68,6 +73,7 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     add_extra_frames(root, model)
     frames = read_frames(root.table_of("frames"), model)
     frame_ids = {planned: model.getFrameId(name) for planned, name in frames.items()}
+    patches = add_contact_patches(root, model, frames, clearance)
     apply_limit_overrides(root.table_of("limits", {}), model)
     q0, soles = standing_pose(standing_fields, model, collision, visual, standing, frame_ids)
     return Robot(
@@ -91,6 +97,7 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
         sole_half_extents=MappingProxyType({foot: frozen_array(sole.half_extents) for foot, sole in soles.items()}),
         clearance=MappingProxyType(clearance),
         reach=reach,
+        hand_patches=MappingProxyType(patches),
         dynamic_weights=MappingProxyType(_read_weights(root.table_of("dynamic_weights", {}))),
         dynamic_locked_joints=joint_selection(root, "dynamic_locked_joints", model),
         # names and values are checked where they are used (DynamicOptions.for_robot), as for the weights

@@ -128,6 +128,8 @@ def geometry_points(geometry: pin.GeometryModel, joint_id: int) -> np.ndarray:
             cap = shape.radius if isinstance(shape, coal.Capsule) else 0.0
             local = np.vstack([np.c_[rim, np.full(32, s * shape.halfLength)] for s in (-1, 1)]
                               + [[[0.0, 0.0, s * (shape.halfLength + cap)]] for s in (-1, 1)])
+        elif isinstance(shape, coal.ConvexBase):
+            local = np.asarray(shape.points(), dtype=float)
         elif hasattr(shape, "vertices") and callable(shape.vertices):
             local = np.asarray(shape.vertices(), dtype=float)
         else:

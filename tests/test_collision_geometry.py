@@ -1,0 +1,116 @@
+"""Collision geometry from visual meshes, hands' contact patches, and hand targets projected onto the
+surfaces they hold."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from planner_core.collision_shapes import robot_shapes, shape_vertices
+from planner_core.errors import SpecError
+from planner_core.robot import load_robot
+from planner_core.robot.collision_geometry import MAX_HULL_VERTICES, hull_loss, hull_vertices, mesh_points
+from planner_core.scene import load_scene
+from planner_core.sequence import load_sequence, plan_targets
+from planner_core.surfaces import EDGE_MARGIN, project_onto_face, surface_face
+
+from conftest import ROBOT_NAMES, missing_models_reason, shared_robot_path
+
+
+def _robot(name):
+    if name in ("valkyrie", "ergocub") and shared_robot_path() is None:
+        pytest.skip(missing_models_reason(name))
+    return load_robot(name, search_path=shared_robot_path())
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_every_link_with_a_visual_mesh_has_collision_geometry(name):
+    robot = _robot(name)
+    covered = {obj.parentFrame for obj in robot.collision_model.geometryObjects}
+    meshes = {obj.parentFrame for obj in robot.visual_model.geometryObjects if mesh_points(obj) is not None}
+    missing = [robot.model.frames[f].name for f in meshes - covered]
+    assert not missing, missing
+    for shape in robot_shapes(robot):
+        if shape.from_visual:
+            assert len(shape_vertices(shape.shape)) <= MAX_HULL_VERTICES
+
+
+def test_g1_hands_and_feet_get_their_visual_hulls():
+    robot = _robot("g1")
+    names = {shape.name for shape in robot_shapes(robot) if shape.from_visual}
+    assert {"left_rubber_hand_0_hull", "right_rubber_hand_0_hull", "left_ankle_roll_link_0_hull",
+            "right_ankle_roll_link_0_hull"} <= names
+    # the sole comes from the foot's real shell now, not from the four 5 mm spheres at its corners
+    assert robot.sole_half_extents["LF"][0] > 0.1
+
+
+def test_decimated_hulls_lose_under_a_millimetre():
+    robot = _robot("g1")
+    worst = 0.0
+    for obj in robot.visual_model.geometryObjects:
+        points = mesh_points(obj)
+        if points is not None and len(points) > 3 * MAX_HULL_VERTICES:
+            vertices = hull_vertices(points)
+            assert len(vertices) <= MAX_HULL_VERTICES
+            worst = max(worst, hull_loss(points, vertices))
+    print(f"G1: largest distance of a visual vertex outside its decimated hull {1e3 * worst:.2f} mm")
+    assert worst < 1e-3
+
+
+def test_collision_from_visual_pattern_matching_nothing_names_the_field(tmp_path):
+    text = (load_robot("g1").profile_path.read_text()
+            .replace('collision_from_visual = ["*_ankle_roll_link"', 'collision_from_visual = ["no_such_link"'))
+    path = tmp_path / "g1.toml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as error:
+        load_robot(path)
+    assert error.value.field == "collision_from_visual" and "no_such_link" in error.value.problem
+
+
+def test_planned_hand_frame_off_its_patch_normal_is_refused(tmp_path):
+    text = load_robot("g1").profile_path.read_text().replace("xyz = [0.04, -0.0314, 0.005]", "xyz = [0.06, -0.0314, 0.005]")
+    path = tmp_path / "g1.toml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as error:
+        load_robot(path)
+    assert "contact_patches" in str(error.value.field) and "normal line" in error.value.problem
+
+
+@pytest.mark.parametrize("name", ["g1", "valkyrie", "ergocub"])
+def test_patch_normals_face_sideways_out_when_standing(name):
+    robot = _robot(name)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q0)
+    for hand, side in (("LH", 1.0), ("RH", -1.0)):
+        M = data.oMf[robot.contact_frame_id(hand)]
+        assert side * M.rotation[1, 2] > 0.9                              # outward normal along ±y
+        depth = data.oMf[robot.frame_ids[hand]].translation - M.translation
+        assert np.allclose(depth, -robot.hand_patches[hand].depth * M.rotation[:, 2], atol=1e-9)
+
+
+def test_projection_keeps_the_edge_margin_on_the_jamb_face():
+    scene = load_scene("knee_knocker")
+    surface = next(s for s in scene.surfaces if s.name == "left_jamb_inner")
+    face = surface_face(scene, surface)
+    assert face is not None and np.ptp(face[:, 0]) == pytest.approx(0.05)
+    inside = project_onto_face([0.35, 0.33, 0.95], surface, face)
+    assert np.allclose(inside, [0.35, 0.382, 0.95])
+    clamped = project_onto_face([0.30, 0.30, 0.95], surface, face)       # before the jamb's front edge
+    assert np.allclose(clamped, [0.325 + EDGE_MARGIN, 0.382, 0.95])
+    ground = next(s for s in scene.surfaces if s.name == "ground")
+    assert surface_face(scene, ground) is None
+
+
+@pytest.mark.parametrize("name", ["g1", "valkyrie", "ergocub"])
+def test_hand_targets_put_the_patch_on_the_jamb(name):
+    robot, scene = _robot(name), load_scene("knee_knocker")
+    sequence = load_sequence(f"environments/sequences/{name}_knee_knocker.seq.toml", scene, robot)
+    planned = plan_targets(sequence, scene, robot)
+    holds = [(j, hand, contact) for j, contacts in enumerate(planned.hand_contacts) for hand, contact in contacts.items()]
+    assert {hand for _, hand, _ in holds} == {"LH", "RH"}
+    for j, hand, contact in holds:
+        surface = planned.contacts[j + 1][hand]
+        assert abs(float(surface.distance(contact.point))) < 1e-9
+        frame_target = planned.targets[j][hand]
+        assert np.allclose(frame_target, contact.point + robot.hand_patches[hand].depth * surface.normal)
