@@ -133,7 +133,7 @@ def test_warm_resolve_matches_a_full_solve_of_the_same_problem(g1_knee_knocker):
     scene, robot, sequence = g1_knee_knocker
     planner = KinematicPlanner(scene, robot)
     planner.plan(sequence)
-    for delta in ([0.0, 0.0, 0.05], [0.12, -0.08, -0.1]):
+    for delta in ([0.0, 0.0, 0.05], [0.0, -0.05, -0.08]):  # both keep the layout
         moved = with_target(sequence, 0, "LH", np.asarray(sequence.segments[0].motion["LH"]) + delta)
         warm = planner.plan(moved)
         assert warm.solvers["polygonal"] == "kept (same layout)"

@@ -138,8 +138,9 @@ class KinematicPlanner:
             for point in seeds:
                 if grown.obstacle_containing(point) is not None:
                     raise SpecError(sequence.path or "sequence", frame, f"{frame} at {np.round(point, 3).tolist()} (start pose or target) is within its clearance {clearance} m of an obstacle")
-            seeds += list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]
             for point in seeds:
+                regions.hold(point)
+            for point in list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]:
                 regions.add_seed(np.asarray(point, dtype=float))
             result[frame] = regions
         return result

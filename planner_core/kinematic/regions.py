@@ -41,21 +41,32 @@ class FrameRegions:
     grown: dict = field(default_factory=dict)
     overlaps: dict = field(default_factory=dict)
 
-    def add_seed(self, point: np.ndarray) -> bool:
-        """Make sure a region holds `point` with room to spare: one of this plan's, else one grown
-        earlier (so that a target moved a few cm keeps its region and the compiled OCPs), else a
-        new one. False if the point is not free."""
+    def hold(self, point: np.ndarray) -> bool:
+        """Make sure a region holds a start or target point with room to spare: one of this plan's,
+        else one grown earlier (so that a target moved a few cm keeps its region and the compiled
+        OCPs), else a new one. False if the point is not free."""
         point = np.asarray(point, dtype=float)
         if any(self._deep_inside(r, point) for r in self.regions):
             return True
         earlier = next((r for r in self.grown.values() if self._reusable(r, point)), None)
         if earlier is None:
+            return self.add_seed(point)
+        self.regions.append(earlier)
+        return True
+
+    def add_seed(self, point: np.ndarray) -> bool:
+        """Give a seed its own region, grown from exactly that point (cached by point), unless a
+        region of this plan was grown from the same point. False if the point is not free."""
+        point = np.asarray(point, dtype=float)
+        key = tuple(np.round(point, 9))
+        if any(tuple(np.round(r.seed, 9)) == key for r in self.regions):
+            return True
+        if key not in self.grown:
             try:
-                earlier = grow_region(self.scene, point, self.options)
+                self.grown[key] = grow_region(self.scene, point, self.options)
             except SpecError:
                 return False
-            self.grown[tuple(np.round(point, 9))] = earlier
-        self.regions.append(earlier)
+        self.regions.append(self.grown[key])
         return True
 
     def _deep_inside(self, region: Region, point: np.ndarray) -> bool:
