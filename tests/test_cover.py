@@ -4,22 +4,26 @@ leg the free space connects, and a passage too narrow for a frame is named."""
 from __future__ import annotations
 
 import dataclasses
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from planner_core.errors import InfeasibleError
+from planner_core.free_space import clearance_grid, free_path
+from planner_core.geometry import Polytope
 from planner_core.kinematic import KinematicOptions, KinematicPlanner
 from planner_core.reach import reach_polytopes
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
-from planner_core.sequence import SeedSpec, load_sequence, plan_targets
+from planner_core.sequence import SeedSpec, load_sequence, plan_targets, sequence_from_table
 from planner_core.verify import verify_kinematic
 
 from test_kinematic import SEQUENCES
 
 DOORWAY = np.array([0.355, 0.0, 1.0])   # in the knee-knocker's doorway, above the sill
-NO_COVER = KinematicOptions(bridge_attempts=0)
+NO_COVER = KinematicOptions(auto_seeds=0)
 
 
 @pytest.fixture(scope="module")
@@ -54,3 +58,70 @@ def test_an_identical_seed_grows_no_second_region(unseeded):
     regions = KinematicPlanner(scene, robot, NO_COVER).grow_regions(plan_targets(twice, scene, robot))
     for frame, frame_regions in regions.items():
         assert sum(np.allclose(r.seed, DOORWAY) for r in frame_regions.regions) == 1, frame
+
+
+def test_the_unseeded_knee_knocker_plans_with_automatic_seeds(unseeded):
+    scene, robot, sequence = unseeded
+    plan = KinematicPlanner(scene, robot).plan(sequence)
+    assert verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
+    auto = [s for s in plan.seeds if s.origin == "auto"]
+    assert auto and len(auto) == len(plan.seeds)   # no given seeds: every listed one is automatic
+    for seed in auto:   # each auto seed's region holds it, is its frame's and keeps its clearance
+        region = plan.regions[seed.region]
+        assert seed.region in plan.frame_regions[seed.frame] and np.allclose(region.seed, seed.point)
+        assert scene.inflated(robot.clearance[seed.frame]).obstacle_containing(seed.point) is None
+    used = {p.region for p in plan.trajectories["LF"].pieces}
+    assert used & {s.region for s in auto if s.frame == "LF"}   # the foot crosses through one
+
+
+def narrow_sill_scene():
+    """The knee-knocker with its sill raised to 8 cm under the header: an opening 8 cm tall,
+    narrower than the 10 cm (twice 5 cm) the G1 foot needs."""
+    base = load_scene("knee_knocker")
+    obstacles = []
+    for obstacle in base.obstacles:
+        if obstacle.name == "sill":
+            vertices = obstacle.vertices.copy()
+            vertices[vertices[:, 2] > 0.2, 2] = 1.77
+            obstacle = dataclasses.replace(obstacle, polytope=Polytope.from_vertices(vertices))
+        obstacles.append(obstacle)
+    return dataclasses.replace(base, obstacles=tuple(obstacles), seeds=())
+
+
+def test_a_passage_narrower_than_the_clearance_is_named():
+    robot = load_robot("g1")
+    scene = narrow_sill_scene()
+    table = {"robot": "g1", "environment": "knee_knocker", "segments": [{"duration": 3.0, "motion": {"LF": [0.52, 0.12, 0.0]}}]}
+    sequence = sequence_from_table(table, Path("narrow.seq.toml"))
+    with pytest.raises(InfeasibleError) as caught:
+        KinematicPlanner(scene, robot).plan(sequence)
+    message = str(caught.value)
+    assert "LF: no passage from" in message and "wider than 10 cm" in message, message
+    near = re.search(r"narrowest point is near \(([-\d.]+), ([-\d.]+), ([-\d.]+)\)", message)
+    x, _, z = (float(v) for v in near.groups())
+    # the slot between the raised sill's top (1.77) and the header (1.85), at the door plane
+    assert 0.25 <= x <= 0.45 and 1.73 <= z <= 1.89, message
+    [violation] = caught.value.violations
+    assert violation.frame == "LF" and violation.segment == 0 and violation.amount > 0
+
+
+def test_free_space_grid_agrees_with_the_inflated_scene():
+    """φ > r exactly where Scene.inflated(r) has no obstacle, at every voxel centre; a free path
+    steps one voxel at a time through such points."""
+    scene = load_scene("knee_knocker")
+    grid = clearance_grid(scene)
+    flat = np.arange(grid.phi.size)[:: 97]
+    points = grid.centre(flat)
+    for clearance in (0.05, 0.15):
+        inflated = scene.inflated(clearance)
+        outside = np.array([inflated.obstacle_containing(p) is None for p in points])
+        phi = grid.phi.flat[flat]
+        decided = np.abs(phi - clearance) > 1e-9
+        assert np.array_equal((phi > clearance)[decided], outside[decided])
+    start, goal = np.array([0.018, 0.119, 0.053]), np.array([0.52, 0.12, 0.053])
+    path = free_path(scene, 0.05, start, goal)
+    assert np.linalg.norm(path[0] - start) < 2 * grid.step and np.linalg.norm(path[-1] - goal) < 2 * grid.step
+    assert np.allclose(np.linalg.norm(np.diff(path, axis=0), axis=1), grid.step)
+    inflated = scene.inflated(0.05)
+    assert all(inflated.obstacle_containing(p) is None for p in path)
+    assert path[:, 2].max() > 0.45   # over the 40 cm sill with the foot's 5 cm

@@ -29,7 +29,7 @@ from .families import explain_infeasibility, solve_problem
 from .layout import Layout, build_layout, frame_legs
 from .polygonal import PolygonalOptions, PolygonalProblem, build_polygonal
 from .regions import FrameRegions
-from .result import BezierPiece, FrameTrajectory, KinematicPlan
+from .result import SCENE, SEQUENCE, BezierPiece, FrameTrajectory, KinematicPlan, PlacedSeed
 from .timing import distribute_time
 
 __all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "plan_kinematic"]
@@ -40,8 +40,8 @@ class KinematicOptions:
     iris: IrisOptions = IrisOptions()
     #: Two regions count as connected when their intersection holds a ball of this radius (m).
     min_overlap: float = 0.02
-    #: Bridging seeds tried per leg before the region sequencing gives up.
-    bridge_attempts: int = 8
+    #: Automatic seeds placed per leg before the region sequencing gives up (0: none).
+    auto_seeds: int = 40
     polygonal: PolygonalOptions = PolygonalOptions()
     bezier: BezierOptions = BezierOptions()
     #: Shortest piece, as a fraction of its segment.
@@ -66,7 +66,7 @@ class KinematicPlanner:
             self._reach = reach_polytopes(self.robot)
         reach = self._reach
         frame_regions = self.grow_regions(planned)
-        legs = {f: frame_legs(planned, f, frame_regions[f], self.options.bridge_attempts) for f in FRAMES}
+        legs = {f: frame_legs(planned, f, frame_regions[f], self.options.auto_seeds) for f in FRAMES}
         offsets, regions = {}, []
         for frame in FRAMES:
             offsets[frame] = len(regions)
@@ -132,16 +132,19 @@ class KinematicPlanner:
             clearance = float(self.robot.clearance[frame])
             options = IrisOptions(**{**self.options.iris.__dict__, "clearance": clearance})
             grown = self.scene.inflated(clearance)
-            cache = self._regions.setdefault(frame, ({}, {}))
-            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1])
+            cache = self._regions.setdefault(frame, ({}, {}, {}))
+            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1], auto=cache[2])
             seeds = [planned.start[frame]] + [t[frame] for t in planned.targets if frame in t]
             for point in seeds:
                 if grown.obstacle_containing(point) is not None:
                     raise SpecError(sequence.path or "sequence", frame, f"{frame} at {np.round(point, 3).tolist()} (start pose or target) is within its clearance {clearance} m of an obstacle")
             for point in seeds:
                 regions.hold(point)
-            for point in list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]:
-                regions.add_seed(np.asarray(point, dtype=float))
+            for point in self.scene.seeds:
+                regions.add_seed(point, SCENE)
+            for seed in sequence.seeds:
+                if not seed.frames or frame in seed.frames:
+                    regions.add_seed(seed.point, SEQUENCE)
             result[frame] = regions
         return result
 
@@ -169,6 +172,7 @@ def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: Be
         frame_regions=MappingProxyType({f: tuple(range(offsets[f], offsets[f] + len(frame_regions[f].regions))) for f in FRAMES}),
         trajectories=MappingProxyType(trajectories), timings_s=MappingProxyType(timings),
         solvers=MappingProxyType(solvers),
+        seeds=tuple(PlacedSeed(s.frame, s.point, s.origin, offsets[f] + s.region) for f in FRAMES for s in frame_regions[f].seeds),
     )
 
 

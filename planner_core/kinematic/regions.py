@@ -1,10 +1,12 @@
 """Seeds and IRIS regions per planned frame, grown until every leg of the frame's path connects.
 
 Each frame's regions are grown against the scene inflated by that frame's clearance radius, from
-its start position, each of its targets, the scene's seeds and the sequence's seeds. When the
-regions around two consecutive known positions of a frame are not connected through regions that
-overlap by at least `min_overlap`, seeds are added between them in free space (as the paper does)
-and the search is retried.
+its start position, each of its targets, the scene's seeds and the sequence's seeds (each of
+those gets its own region). When the regions around two consecutive known positions of a frame
+are not connected through regions that overlap by at least `min_overlap`, a path between them
+through the frame's free space is searched (planner_core.free_space) and seeds are placed along it
+wherever it leaves the regions, until the leg connects; when the free space itself does not
+connect them, the error names the narrowest point of the widest passage.
 """
 
 from __future__ import annotations
@@ -15,12 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InfeasibleError, SpecError, Violation
+from ..free_space import STEP, free_path, narrowest_passage
 from ..iris import IrisOptions, Region, grow_region, overlap_ball, region_graph
+from ..geometry import frozen_array
 from ..scene import Scene
+from .result import AUTO, PlacedSeed
 
-#: Vertical (m) and lateral (m) offsets tried, in this order, for bridging seeds between two points.
-BRIDGE_LIFTS = (0.0, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0)
-BRIDGE_FRACTIONS = (0.5, 0.35, 0.65, 0.2, 0.8)
 #: An earlier region is reused for a point within this distance (m) of its seed.
 REUSE_RADIUS = 0.1
 
@@ -29,8 +31,9 @@ REUSE_RADIUS = 0.1
 class FrameRegions:
     """Regions of one frame (mutable while growing; frozen into the plan as region ids).
 
-    `grown` caches regions by seed and `overlaps` the pairwise overlap LPs, both kept by the
-    planner across re-plans so that only moved seeds regrow.
+    `grown` caches regions by seed, `overlaps` the pairwise overlap LPs and `auto` the automatic
+    seeds placed per leg (keyed by its last segment), all kept by the planner across re-plans so
+    that only moved seeds regrow. `seeds` lists the seeds that got their own region.
     """
 
     frame: str
@@ -40,6 +43,8 @@ class FrameRegions:
     regions: list[Region] = field(default_factory=list)
     grown: dict = field(default_factory=dict)
     overlaps: dict = field(default_factory=dict)
+    auto: dict = field(default_factory=dict)
+    seeds: list[PlacedSeed] = field(default_factory=list)
 
     def hold(self, point: np.ndarray) -> bool:
         """Make sure a region holds a start or target point with room to spare: one of this plan's,
@@ -54,9 +59,10 @@ class FrameRegions:
         self.regions.append(earlier)
         return True
 
-    def add_seed(self, point: np.ndarray) -> bool:
+    def add_seed(self, point: np.ndarray, origin: str | None = None) -> bool:
         """Give a seed its own region, grown from exactly that point (cached by point), unless a
-        region of this plan was grown from the same point. False if the point is not free."""
+        region of this plan was grown from the same point; a seed with an `origin` is listed in
+        `seeds`. False if the point is not free."""
         point = np.asarray(point, dtype=float)
         key = tuple(np.round(point, 9))
         if any(tuple(np.round(r.seed, 9)) == key for r in self.regions):
@@ -67,6 +73,8 @@ class FrameRegions:
             except SpecError:
                 return False
         self.regions.append(self.grown[key])
+        if origin is not None:
+            self.seeds.append(PlacedSeed(self.frame, frozen_array(point), origin, len(self.regions) - 1))
         return True
 
     def _deep_inside(self, region: Region, point: np.ndarray) -> bool:
@@ -133,35 +141,52 @@ def shortest_region_path(frame_regions: FrameRegions, start: np.ndarray, goal: n
 
 
 def connect(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray, attempts: int, segment: int) -> list[int]:
-    """Region path from start to goal, adding bridging seeds between them until one exists."""
+    """Region path from start to goal; when there is none, seeds placed automatically (at most
+    `attempts`) along a free-space path between them, first those an earlier plan placed for this
+    leg (`FrameRegions.auto`, so that a target moved a few cm keeps its regions)."""
     path = shortest_region_path(frame_regions, start, goal)
     if path is not None:
         return path
-    tried = 0
-    candidates = bridge_candidates(frame_regions.scene, start, goal)
-    while path is None and tried < attempts and candidates:
-        point = candidates.pop(0)
-        if frame_regions.add_seed(point):
-            tried += 1
+    placed = []
+    for point in frame_regions.auto.get(segment, ()):
+        if len(placed) < attempts and frame_regions.add_seed(point, AUTO):
+            placed.append(point)
             path = shortest_region_path(frame_regions, start, goal)
-    if path is None:
-        raise InfeasibleError(
-            "region sequencing",
-            (Violation(segment=segment, frame=frame_regions.frame, family="no collision-free region path from "
-                       f"{np.round(start, 3).tolist()} to {np.round(goal, 3).tolist()}", amount=float(np.linalg.norm(goal - start))),),
-        )
-    return path
+            if path is not None:
+                frame_regions.auto[segment] = tuple(placed)
+                return path
+    if attempts > 0:
+        passage = free_path(frame_regions.scene, frame_regions.options.clearance, start, goal)
+        if passage is None:
+            raise no_passage(frame_regions, start, goal, segment)
+        for point in passage:
+            if len(placed) >= attempts:
+                break
+            if any(frame_regions._deep_inside(r, point) for r in frame_regions.regions):
+                continue
+            if frame_regions.add_seed(point, AUTO):
+                placed.append(point)
+                path = shortest_region_path(frame_regions, start, goal)
+                if path is not None:
+                    frame_regions.auto[segment] = tuple(placed)
+                    return path
+    raise InfeasibleError(
+        "region sequencing",
+        (Violation(segment=segment, frame=frame_regions.frame, family="no collision-free region path from "
+                   f"{np.round(start, 3).tolist()} to {np.round(goal, 3).tolist()} with {len(placed)} automatic seeds",
+                   amount=float(np.linalg.norm(goal - start))),),
+    )
 
 
-def bridge_candidates(scene: Scene, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
-    """Free points between start and goal: on the segment first, then lifted above it."""
-    lower, upper = scene.domain_bounds
-    points = []
-    for lift in BRIDGE_LIFTS:
-        for fraction in BRIDGE_FRACTIONS:
-            point = start + fraction * (goal - start)
-            point = point + np.array([0.0, 0.0, lift])
-            point = np.clip(point, lower + 1e-3, upper - 1e-3)
-            if scene.obstacle_containing(point) is None:
-                points.append(point)
-    return points
+def no_passage(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray, segment: int) -> InfeasibleError:
+    """The frame's free space does not connect start and goal: name the narrowest point of the
+    widest path between them and how much wider it would have to be."""
+    clearance = frame_regions.options.clearance
+    bottleneck = narrowest_passage(frame_regions.scene, clearance, start, goal)
+    where = ("nowhere: no free path joins them at all" if bottleneck.point is None
+             else f"near {tuple(round(float(v), 2) for v in bottleneck.point)}, where it is about {200 * bottleneck.clearance:.0f} cm wide "
+             f"(on a {100 * STEP:.0f} cm grid)")
+    family = (f"no passage from {np.round(start, 3).tolist()} to {np.round(goal, 3).tolist()} wider than "
+              f"{200 * clearance:.0f} cm (twice its clearance); the narrowest point is {where}; too narrow")
+    return InfeasibleError("region sequencing", (Violation(segment=segment, frame=frame_regions.frame, family=family,
+                                                           amount=2 * (clearance - bottleneck.clearance)),))

@@ -12,6 +12,22 @@ from ..iris import Region
 from ..sequence import MotionSequence, PlannedSequence
 
 
+#: Where a seed came from: placed by the planner, the environment's [[seeds]], the sequence's.
+AUTO, SCENE, SEQUENCE = "auto", "scene", "sequence"
+ORIGINS = (AUTO, SCENE, SEQUENCE)
+
+
+@dataclass(frozen=True, eq=False)
+class PlacedSeed:
+    """A seed that got its own region: `point` (world m), `origin` (one of ORIGINS) and `region`,
+    its region's index (into the frame's list while planning, into KinematicPlan.regions after)."""
+
+    frame: str
+    point: np.ndarray
+    origin: str
+    region: int
+
+
 @dataclass(frozen=True, eq=False)
 class BezierPiece:
     """Position of one frame on [t0, t1] (s), Bernstein control points (n+1 × 3, world m),
@@ -72,6 +88,8 @@ class KinematicPlan:
     solver ("polygonal_solver", "bezier_solver"; the rest is building and canonicalising); a warm
     re-plan has polygonal 0 and no polygonal_solver. `solvers` says which solver produced each OCP
     ("CLARABEL", or "SCS" when the fallback was needed; "kept (same layout)" for a reused OCP (7)).
+    `seeds` are the seeds that got their own region: the scene's, the sequence's and those the
+    planner placed automatically to connect a frame's legs.
     """
 
     robot: str
@@ -84,6 +102,7 @@ class KinematicPlan:
     timings_s: Mapping[str, float]
     solvers: Mapping[str, str]
     status: str = "optimal"
+    seeds: tuple[PlacedSeed, ...] = ()
 
     @property
     def duration(self) -> float:
