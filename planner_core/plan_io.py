@@ -10,7 +10,7 @@ from .errors import SpecError
 from .files import atomic_write_text
 from .geometry import frozen_array
 from .iris import Region
-from .kinematic.result import BezierPiece, FrameTrajectory, KinematicPlan
+from .kinematic.result import ORIGINS, BezierPiece, FrameTrajectory, KinematicPlan, PlacedSeed
 from .sequence import FRAMES, plan_targets, sequence_from_table, sequence_to_table
 
 VERSION = 1
@@ -27,6 +27,7 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
              "C": r.C.tolist(), "d": r.d.tolist(), "iterations": r.iterations}
             for i, r in enumerate(plan.regions)
         ],
+        "seeds": [{"frame": s.frame, "point": s.point.tolist(), "origin": s.origin, "region": s.region} for s in plan.seeds],
         "kinematic": {
             "frames": {
                 f: [{"t0": p.t0, "t1": p.t1, "region": p.region, "control_points": p.control_points.tolist()} for p in tr.pieces]
@@ -83,9 +84,25 @@ def kinematic_plan_from_dict(document: dict, path: str | Path, scene, robot) -> 
         )
         trajectories[frame] = FrameTrajectory(frame, pieces)
     return KinematicPlan(
+        seeds=read_seeds(document.get("seeds", []), path, len(regions)),
         robot=document["robot"], environment=document["environment"], sequence=sequence,
         planned=plan_targets(sequence, scene, robot), regions=regions,
         frame_regions=MappingProxyType({f: tuple(v) for f, v in kinematic.get("frame_regions", {}).items()}),
         trajectories=MappingProxyType(trajectories), timings_s=MappingProxyType(kinematic.get("timings_s", {})),
         solvers=MappingProxyType(kinematic.get("solvers", {})), status=kinematic.get("status", "optimal"),
     )
+
+
+def read_seeds(entries, path: str | Path, region_count: int) -> tuple[PlacedSeed, ...]:
+    """The plan's `seeds` (absent in plans written before they were recorded: none)."""
+    seeds = []
+    for i, entry in enumerate(entries):
+        try:
+            seed = PlacedSeed(str(entry["frame"]), frozen_array(entry["point"]), str(entry["origin"]), int(entry["region"]))
+        except (KeyError, TypeError, ValueError) as error:
+            raise SpecError(path, f"seeds[{i}]", f"expected frame, point, origin and region: {error}") from None
+        if seed.frame not in FRAMES or seed.origin not in ORIGINS or not 0 <= seed.region < region_count or seed.point.shape != (3,):
+            raise SpecError(path, f"seeds[{i}]", f"frame {seed.frame!r} (one of {', '.join(FRAMES)}), origin {seed.origin!r} "
+                            f"(one of {', '.join(ORIGINS)}), region {seed.region} (0..{region_count - 1}), point of 3 numbers")
+        seeds.append(seed)
+    return tuple(seeds)

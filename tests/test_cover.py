@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_core.errors import InfeasibleError
+from planner_core.errors import InfeasibleError, SpecError
 from planner_core.free_space import clearance_grid, free_path
 from planner_core.geometry import Polytope
 from planner_core.kinematic import KinematicOptions, KinematicPlanner
+from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document, write_plan
 from planner_core.reach import reach_polytopes
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
@@ -125,3 +126,18 @@ def test_free_space_grid_agrees_with_the_inflated_scene():
     inflated = scene.inflated(0.05)
     assert all(inflated.obstacle_containing(p) is None for p in path)
     assert path[:, 2].max() > 0.45   # over the 40 cm sill with the foot's 5 cm
+
+
+def test_the_plan_json_keeps_the_seeds_and_their_origins(unseeded, tmp_path):
+    scene, robot, sequence = unseeded
+    seeded = dataclasses.replace(sequence, seeds=(SeedSpec(point=DOORWAY, frames=frozenset({"LH"})),))
+    plan = KinematicPlanner(scene, robot).plan(seeded)
+    assert {s.origin for s in plan.seeds} == {"auto", "sequence"}
+    write_plan(tmp_path / "plan.json", plan)
+    document = read_plan_document(tmp_path / "plan.json")
+    back = kinematic_plan_from_dict(document, tmp_path / "plan.json", scene, robot)
+    assert [(s.frame, s.origin, s.region) for s in back.seeds] == [(s.frame, s.origin, s.region) for s in plan.seeds]
+    assert all(np.array_equal(a.point, b.point) for a, b in zip(back.seeds, plan.seeds))
+    document["seeds"][0]["origin"] = "guessed"
+    with pytest.raises(SpecError, match=r"seeds\[0\].*origin 'guessed'"):
+        kinematic_plan_from_dict(document, tmp_path / "plan.json", scene, robot)
