@@ -136,7 +136,14 @@ def resolve_environment(path_or_name: str | Path, relative_to: Path | None = Non
 def load_scene(path_or_name: str | Path) -> Scene:
     """Read an environment TOML file (see docs/formats.md) into a validated Scene."""
     path = resolve_environment(path_or_name)
-    root = Fields(read_toml(path), path)
+    return scene_from_table(read_toml(path), path)
+
+
+def scene_from_table(table: dict, path: Path) -> Scene:
+    """A validated Scene from the TOML table of an environment file; `path` names it in errors and
+    anchors relative mesh paths."""
+    path = Path(path)
+    root = Fields(table, path)
     root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds"})
     domain = read_domain(root.table_of("domain"))
     obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles"))

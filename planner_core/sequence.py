@@ -297,7 +297,12 @@ def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> M
         if error.field in ("robot", "<file>"):
             raise SpecError(path, "robot", error.problem) from None
         raise
+    check_sequence(sequence, scene, robot)
+    return sequence
+
+
+def check_sequence(sequence: MotionSequence, scene: Scene, robot) -> None:
+    """Check a parsed sequence against its scene and robot: targets, contacts and seeds (SpecError)."""
     plan_targets(sequence, scene, robot)
     for i, seed in enumerate(sequence.seeds):
-        check_seed(scene, seed.point, where=path, field=f"seeds[{i}].point")
-    return sequence
+        check_seed(scene, seed.point, where=sequence.path or "sequence", field=f"seeds[{i}].point")

@@ -7,6 +7,8 @@ import sys
 
 from planner_core.errors import PlannerError
 
+from .sweep_commands import add_sweep_commands
+
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 
@@ -41,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     reach.add_argument("robot", help="robot profile name (g1, talos, valkyrie, ergocub) or TOML path")
     reach.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     reach.set_defaults(handler=run_reach)
+    add_sweep_commands(commands)
     return parser
 
 

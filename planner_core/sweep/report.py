@@ -1,0 +1,136 @@
+"""`mcplan sweep-report DIR`: a feasibility map (PNG) and a table of every point (HTML).
+
+A point's outcome is "feasible" when every stage is, else its first stage that is not, with the
+reason it gives (e.g. "kinematic: LF: no collision-free region path"). The map has one panel per
+pair of parameters; where several points share a pair's values (a grid of three or more
+parameters), the cell shows their most common outcome and how many of them are feasible.
+"""
+
+from __future__ import annotations
+
+import collections
+import html
+import itertools
+import json
+from pathlib import Path
+
+from ..errors import SpecError
+from .results import GUARD, read_results
+
+MAP = "feasibility.png"
+TABLE = "results.html"
+FEASIBLE_COLOUR = "#2ca02c"
+#: Colours of the failure outcomes, in order of first appearance (no green among them).
+FAILURE_COLOURS = ("#d62728", "#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+
+def outcome(row: dict, stages: list[str]) -> str:
+    for stage in stages:
+        status = row[f"{stage}.status"]
+        if status != "feasible":
+            return f"{stage}: {row[f'{stage}.reason'] or status}"
+    return "feasible"
+
+
+def sweep_layout(out: Path) -> tuple[list[str], list[str], list[dict]]:
+    """(stages, parameter columns, rows) of a results folder."""
+    guard = Path(out) / GUARD
+    if not guard.exists():
+        raise SpecError(out, GUARD, "not a results folder of `mcplan sweep` (no sweep.json)")
+    recorded = json.loads(guard.read_text())
+    return recorded["stages"], recorded["parameters"], read_results(out).to_pylist()
+
+
+def write_report(out: str | Path) -> tuple[Path, Path]:
+    out = Path(out)
+    stages, parameters, rows = sweep_layout(out)
+    outcomes = [outcome(row, stages) for row in rows]
+    colours = {"feasible": FEASIBLE_COLOUR}
+    for name in outcomes:
+        if name not in colours:
+            colours[name] = FAILURE_COLOURS[(len(colours) - 1) % len(FAILURE_COLOURS)]
+    map_path = write_map(out / MAP, parameters, rows, outcomes, colours)
+    table_path = write_table(out / TABLE, stages, parameters, rows, outcomes, colours)
+    return map_path, table_path
+
+
+def axis(values: list) -> tuple[list[float], list[str] | None]:
+    """Positions of a parameter's values on an axis, and tick labels when they are not numbers."""
+    if all(isinstance(v, (int, float)) for v in values):
+        return [float(v) for v in values], None
+    labels = sorted({str(v) for v in values})
+    return [float(labels.index(str(v))) for v in values], labels
+
+
+def write_map(path: Path, parameters: list[str], rows: list[dict], outcomes: list[str], colours: dict) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pairs = list(itertools.combinations(parameters, 2)) or [(parameters[0], None)]
+    columns = min(len(pairs), 3)
+    lines = (len(pairs) + columns - 1) // columns
+    figure, panels = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.2 * lines + 1.0), squeeze=False)
+    for panel, (x_name, y_name) in zip(panels.flat, pairs):
+        draw_pair(panel, x_name, y_name, rows, outcomes, colours)
+    for panel in list(panels.flat)[len(pairs):]:
+        panel.set_visible(False)
+    handles = [plt.Line2D([], [], marker="s", linestyle="", markersize=10, color=c, label=name) for name, c in colours.items()]
+    figure.legend(handles=handles, loc="lower center", ncol=1 if len(handles) > 3 else len(handles), fontsize=8, frameon=False)
+    figure.tight_layout(rect=(0, 0.06 + 0.035 * len(handles) / max(1, columns), 1, 1))
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def draw_pair(panel, x_name: str, y_name: str | None, rows: list[dict], outcomes: list[str], colours: dict) -> None:
+    """One panel: a square per distinct (x, y), coloured by the most common outcome there."""
+    xs, x_labels = axis([row[x_name] for row in rows])
+    ys, y_labels = axis([row[y_name] for row in rows]) if y_name else ([0.0] * len(rows), None)
+    cells = collections.defaultdict(list)
+    for x, y, name in zip(xs, ys, outcomes):
+        cells[(x, y)].append(name)
+    for (x, y), names in cells.items():
+        common = collections.Counter(names).most_common(1)[0][0]
+        panel.scatter([x], [y], marker="s", s=260, color=colours[common], edgecolors="white")
+        if len(names) > 1:
+            panel.annotate(f"{names.count('feasible')}/{len(names)}", (x, y), ha="center", va="center", fontsize=6)
+    panel.set_xlabel(x_name)
+    panel.set_ylabel(y_name or "")
+    if x_labels:
+        panel.set_xticks(range(len(x_labels)), x_labels)
+    if y_labels:
+        panel.set_yticks(range(len(y_labels)), y_labels)
+    if not y_name:
+        panel.set_yticks([])
+
+
+def cell(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return html.escape("" if value is None else str(value))
+
+
+def write_table(path: Path, stages: list[str], parameters: list[str], rows: list[dict], outcomes: list[str],
+                colours: dict) -> Path:
+    """Every point: its values, outcome, each stage's status and figures, and a link to its plan."""
+    columns = [c for c in (rows[0] if rows else {}) if not c.endswith(".detail") and c not in ("index", "worker", "plan")]
+    counts = collections.Counter(outcomes)
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in ["outcome", *columns, "plan"])
+    body = []
+    for row, name in zip(rows, outcomes):
+        details = " | ".join(row[f"{s}.detail"] for s in stages if row.get(f"{s}.detail"))
+        link = f'<a href="{html.escape(row["plan"])}">plan</a>' if row.get("plan") else ""
+        cells = "".join(f"<td>{cell(row[c])}</td>" for c in columns)
+        body.append(f'<tr title="{html.escape(details)}"><td style="background:{colours[name]}33">{html.escape(name)}</td>'
+                    f"{cells}<td>{link}</td></tr>")
+    summary = ", ".join(f"{n} {html.escape(k)}" for k, n in counts.most_common())
+    text = (f"<!doctype html><meta charset=utf-8><title>sweep {html.escape(path.parent.name)}</title>"
+            "<style>body{font:13px sans-serif}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
+            "padding:2px 6px;text-align:right}td:first-child{text-align:left}</style>"
+            f"<h1>{len(rows)} points: {summary}</h1><img src='{MAP}' style='max-width:100%'>"
+            f"<p>Hover a row for the failure's detail. Stages: {html.escape(', '.join(stages))}.</p>"
+            f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>")
+    path.write_text(text, encoding="utf-8")
+    return path

@@ -1,0 +1,210 @@
+"""`mcplan sweep`: rows equal single runs, resume after a killed worker, bad paths refused early.
+
+One local Ray session (2 CPUs) serves the whole module: starting Ray costs seconds.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner_core.errors import InfeasibleError, SpecError
+from planner_core.kinematic import plan_kinematic
+from planner_core.plan_io import read_plan_document
+from planner_core.reach import reach_polytopes
+from planner_core.robot import load_robot
+from planner_core.scene import load_scene
+from planner_core.sequence import load_sequence
+from planner_core.sweep import load_sweep
+from planner_core.sweep.results import RESULTS, read_results, timing_columns
+from planner_core.sweep.runner import ray_session, run_sweep
+from planner_core.sweep.stages import obstacle_margin
+from planner_core.verify import verify_kinematic
+
+SIX = Path(__file__).parent / "sweeps" / "g1_six.sweep.toml"
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    with ray_session(None, 2) as ray:
+        yield ray
+
+
+@pytest.fixture(scope="module")
+def six(ray_cluster, tmp_path_factory):
+    """The six-point sweep run once on 2 workers: (spec, results folder, rows)."""
+    spec = load_sweep(SIX)
+    out = tmp_path_factory.mktemp("six")
+    run = run_sweep(spec, out, workers=2, progress=False)
+    assert (run.points, run.ran, run.workers, run.threads) == (6, 6, 2, 1)
+    return spec, out, read_results(out).to_pylist()
+
+
+def comparable(rows: list[dict], spec) -> list[dict]:
+    skip = set(timing_columns(spec))
+    return [{k: v for k, v in row.items() if k not in skip} for row in rows]
+
+
+def test_rows_equal_points_planned_one_by_one(six):
+    """Each point re-planned here alone, from its own files with the ordinary loaders (what
+    `mcplan plan points/<id>/sequence.seq.toml` does), gives the sweep's status and figures, and the
+    plan file holds the same curves."""
+    spec, out, rows = six
+    assert [row["point"] for row in rows] == [f"p{i:05d}" for i in range(6)]
+    robot = load_robot("g1")
+    reach = reach_polytopes(robot)
+    statuses = []
+    for row in rows:
+        folder = out / "points" / row["point"]
+        scene = load_scene(folder / "environment.toml")
+        sequence = load_sequence(folder / "sequence.seq.toml", scene, robot)
+        assert scene.obstacles[0].vertices[:, 2].max() == pytest.approx(row["sill_height"], abs=1e-12)
+        try:
+            plan = plan_kinematic(scene, robot, sequence)
+        except InfeasibleError as error:
+            assert (row["kinematic.status"], row["kinematic.detail"], row["plan"]) == ("infeasible", str(error), "")
+            statuses.append("infeasible")
+            continue
+        report = verify_kinematic(plan, scene, robot, reach)
+        assert row["kinematic.status"] == ("feasible" if report.passed else "check_failed")
+        assert row["kinematic.regions"] == len(plan.regions)
+        assert row["kinematic.min_margin_m"] == obstacle_margin(plan, scene, robot)[0]
+        document = read_plan_document(out / row["plan"])
+        for frame, trajectory in plan.trajectories.items():
+            stored = document["kinematic"]["frames"][frame]
+            assert len(stored) == len(trajectory.pieces)
+            for piece, saved in zip(trajectory.pieces, stored):
+                np.testing.assert_array_equal(piece.control_points, np.array(saved["control_points"]))
+        statuses.append(row["kinematic.status"])
+    # the file's points are chosen to cover both outcomes: sill 0.322 m fails the region sequencing
+    assert statuses == ["feasible", "feasible", "infeasible", "infeasible", "feasible", "feasible"]
+
+
+def test_killed_worker_loses_nothing_and_resume_adds_no_duplicates(six, tmp_path):
+    """kill -9 a worker process mid-sweep: the sweep replaces it and re-runs its point; the rows equal
+    the undisturbed run's. Then rows removed as if the sweep had died: the re-run plans exactly those."""
+    spec, _, reference = six
+    out = tmp_path / "killed"
+    finished = {}
+    thread = threading.Thread(target=lambda: finished.update(run=run_sweep(spec, out, workers=2, progress=False)))
+    thread.start()
+    deadline = time.monotonic() + 120
+    rows = []
+    while not rows and time.monotonic() < deadline:
+        time.sleep(0.05)
+        if (out / RESULTS).is_dir() and any((out / RESULTS).glob("part-*.parquet")):
+            rows = read_results(out).to_pylist()
+    assert rows, "no row within 2 minutes"
+    victim = int(rows[0]["worker"].split(":")[1])
+    os.kill(victim, signal.SIGKILL)
+    thread.join(timeout=180)
+    assert not thread.is_alive()
+    after = read_results(out).to_pylist()
+    assert comparable(after, spec) == comparable(reference, spec)
+    assert len(rows) < 6, "the sweep had finished before the kill"
+    assert all(row["worker"] != rows[0]["worker"] for row in after if row["point"] not in {r["point"] for r in rows})
+
+    parts = sorted((out / RESULTS).glob("part-*.parquet"))
+    removed = parts[-2:]
+    lost = sum(len(read_results_part(p)) for p in removed)
+    for part in removed:
+        part.unlink()
+    run = run_sweep(spec, out, workers=2, progress=False)
+    assert (run.resumed, run.ran) == (6 - lost, lost)
+    again = read_results(out).to_pylist()
+    assert comparable(again, spec) == comparable(reference, spec)
+    assert run_sweep(spec, out, workers=2, progress=False).ran == 0
+
+
+def read_results_part(path: Path) -> list:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+def write_sweep(tmp_path: Path, parameters: str, stages: str = '["kinematic"]') -> Path:
+    path = tmp_path / "bad.sweep.toml"
+    base = REPO / "environments" / "sequences" / "g1_knee_knocker.seq.toml"
+    path.write_text(f'base = "{base}"\nstages = {stages}\n{parameters}')
+    return path
+
+
+@pytest.mark.parametrize("parameter, field, words", [
+    ('name = "h"\nvalues = [0.3]\npath = "environment.obstacles.door.size[2]"', "parameters[0].path", "no item named 'door'"),
+    ('name = "h"\nvalues = [0.3]\npath = "environment.obstacles.sill.size[3]"', "parameters[0].path", "index out of range"),
+    ('name = "h"\nvalues = [0.3]\npath = "scene.sill"', "parameters[0].path", "must start with one of"),
+    ('name = "mu"\nvalues = [0.5]\npath = "dynamic.default_fricton"', "parameters[0].path", "no field 'default_fricton'"),
+    ('name = "mu"\nvalues = ["high"]\npath = "dynamic.default_friction"', "parameters[0].values", "holds a number"),
+    ('name = "d"\nvalues = ["long"]\npath = "sequence.segments[1].duration"', "parameters[0].values", "holds a number"),
+    ('name = "t"\nvalues = [0]\npath = "dynamic.threads"', "parameters[0].values", "at least 1"),
+    ('name = "d"\nvalues = { low = 1.0, high = 2.0 }\npath = "sequence.segments[1].duration"', "parameters[0].values",
+     "only in a random design"),
+])
+def test_bad_parameter_is_a_spec_error_naming_the_field(tmp_path, parameter, field, words):
+    path = write_sweep(tmp_path, f"[[parameters]]\n{parameter}\n")
+    with pytest.raises(SpecError) as caught:
+        load_sweep(path)
+    assert (caught.value.where, caught.value.field) == (str(path), field)
+    assert words in caught.value.problem
+
+
+def test_bad_value_is_refused_before_anything_runs(tmp_path):
+    """A value the loaders refuse (a negative sill height) stops the sweep before Ray starts or a row
+    is written, naming the point and the environment's field."""
+    path = write_sweep(tmp_path, '[[parameters]]\nname = "h"\nvalues = [0.3, -0.1]\npath = "environment.obstacles.sill.size[2]"\n')
+    spec = load_sweep(path)
+    out = tmp_path / "out"
+    with pytest.raises(SpecError) as caught:
+        run_sweep(spec, out, workers=1, progress=False)
+    assert caught.value.field == "point p00001 (h = -0.1)"
+    assert "obstacles[0].size: every extent must be positive" in caught.value.problem
+    assert not out.exists()
+
+
+def test_unknown_stage_and_foreign_results_folder(tmp_path, six):
+    with pytest.raises(SpecError, match="unknown stage 'simulate'"):
+        load_sweep(write_sweep(tmp_path, '[[parameters]]\nvalues = [3.0]\npath = "sequence.segments[1].duration"\n',
+                               '["kinematic", "simulate"]'))
+    with pytest.raises(SpecError, match="needs 'kinematic' before it"):
+        load_sweep(write_sweep(tmp_path, '[[parameters]]\nvalues = [3.0]\npath = "sequence.segments[1].duration"\n',
+                               '["dynamic"]'))
+    other = load_sweep(write_sweep(tmp_path, '[[parameters]]\nvalues = [3.0]\npath = "sequence.segments[1].duration"\n'))
+    with pytest.raises(SpecError, match="holds the results of another sweep"):
+        run_sweep(other, six[1], workers=1, progress=False)
+
+
+@pytest.mark.slow
+def test_command_killed_mid_sweep_resumes_without_duplicates(six, tmp_path):
+    """kill -9 the `mcplan sweep` process itself mid-sweep; re-running the same command completes the
+    rest. The command runs in its own process group, so that what its Ray leaves is ended here."""
+    spec, _, reference = six
+    out = tmp_path / "command"
+    command = [sys.executable, "-m", "workbench.cli", "sweep", str(SIX), "--out", str(out), "--workers", "2", "--no-progress"]
+    process = subprocess.Popen(command, cwd=REPO, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((out / RESULTS).is_dir() and any((out / RESULTS).glob("part-*"))):
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    time.sleep(1.0)
+    try:
+        os.killpg(process.pid, signal.SIGKILL)   # the Ray processes it started (they would exit within a minute)
+    except ProcessLookupError:
+        pass
+    before = read_results(out).to_pylist()
+    assert 0 < len(before) < 6
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert f"({len(before)} already done, {6 - len(before)} run" in done.stdout
+    assert comparable(read_results(out).to_pylist(), spec) == comparable(reference, spec)
+    shutil.rmtree(out)
