@@ -21,6 +21,7 @@ viser = pytest.importorskip("viser")
 from planner_core.sequence import parse_sequence  # noqa: E402
 from workbench import seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
+from workbench.files import Workspace  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
 from workbench.plots import force_series  # noqa: E402
 from workbench.session import Session, packaged_sequences  # noqa: E402
@@ -36,10 +37,11 @@ def press(button) -> None:
 
 
 @pytest.fixture(scope="module")
-def workbench():
+def workbench(tmp_path_factory):
     session = Session.open(str(KNEE_KNOCKER))
     server = viser.ViserServer(host="127.0.0.1", port=0)
-    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    workspace = Workspace.at(tmp_path_factory.mktemp("workdir"))
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan", workspace=workspace)
     session.wait_for(0, PLAN_TIMEOUT_S)
     yield wb
     wb.close()
@@ -202,13 +204,14 @@ def test_time_slider_poses_robot_and_reach(workbench):
     wb.region_toggles["LH"].value = True
 
 
-def test_save_and_open(workbench, tmp_path):
-    wb = workbench
-    path = tmp_path / "mine.seq.toml"
-    wb.editor.path.value = str(path)
-    press(wb.editor.save_button)
+def test_save_and_open(workbench):
+    wb, files = workbench, workbench.editor.files
+    path = files.workspace.workdir / "mine.seq.toml"
+    files.path.value = "mine.seq.toml"
+    press(files.save_button)
     assert seqfile.sequences_equal(parse_sequence(path), wb.session.sequence)
-    press(wb.editor.open_button)
+    assert wb.session.path == path and files.path.value == "mine.seq.toml"
+    press(files.open_button)
     settle(wb)
     assert wb.session.path == path and wb.session.result.ok
 
@@ -324,7 +327,7 @@ def test_pickers_switch_sequence_environment_and_robot():
     wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
     try:
         session.wait_for(0, PLAN_TIMEOUT_S)
-        editor = wb.editor
+        editor = wb.editor.files
         editor.sequence_dropdown.value = "g1_high_step_rail"
         result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
         assert result.ok, result.message

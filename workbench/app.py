@@ -21,9 +21,12 @@ from planner_core.reach import reach_polytopes
 from planner_core.sequence import FRAMES, MotionSequence
 
 from . import export
-from .editor import Editor, guarded
+from .editor import Editor
+from .files import Workspace
+from .guard import guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
 from .cli import DEFAULT_HOST, DEFAULT_PORT
+from .security import new_token, start_server
 from .plots import Plots
 from planner_core.ik import FrameFollower, guide_configuration
 
@@ -49,7 +52,8 @@ def absolute_references(sequence: MotionSequence) -> MotionSequence:
 class Workbench:
     """Server-side state shared by every connected tab."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET):
+    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+                 workspace: Workspace | None = None):
         self.server, self.session, self.dynamic_target = server, session, dynamic_target
         self.syncing = 0
         self.time = 0.0
@@ -74,7 +78,7 @@ class Workbench:
         gui = server.gui
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
-        self.editor = Editor(self, tabs)
+        self.editor = Editor(self, tabs, workspace or Workspace.at())
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())
@@ -311,26 +315,33 @@ class Workbench:
         self.session.close()
 
 
-def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
-    """Populate `server` with the workbench for `session`; returns the shared state."""
+def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+              workspace: Workspace | None = None) -> Workbench:
+    """Populate `server` with the workbench for `session`; returns the shared state. Files open and
+    save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
-    return Workbench(server, session, dynamic_target=dynamic_target)
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
 
 
 def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
           host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
-          dynamic_target: str = DEFAULT_TARGET) -> None:
+          dynamic_target: str = DEFAULT_TARGET, workdir: str | None = None, token: bool = True) -> None:
     """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default)."""
+    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default);
+    only pages of its own origin holding the printed URL's token connect (workbench.security; none
+    needed with `token=False`). Files open and save in `workdir` (default: the current directory)."""
     if sequence is None and env is not None and robot is None:
         matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
         sequence = matching[0] if matching else None
+    workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    server = viser.ViserServer(host=host, port=port)
-    workbench = build_app(server, session, dynamic_target)
-    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
+    running = start_server(host, port, new_token() if token else None)
+    server = running.server
+    workbench = build_app(server, session, dynamic_target, workspace)
+    print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
+          f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
     try:
         while True:
             time.sleep(1.0)

@@ -23,6 +23,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     serve.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default: {DEFAULT_HOST}, this machine only)")
     serve.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
+    serve.add_argument("--workdir", default=None, help="folder the Files tab opens and saves in (default: the current directory)")
+    serve.add_argument("--no-token", action="store_true",
+                       help="serve without the URL token (other origins are still refused); for trusted single-user machines")
     serve.set_defaults(handler=run_serve)
 
     plan = commands.add_parser("plan", help="plan a motion sequence headless and print a stage table")
@@ -47,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
 def run_serve(args: argparse.Namespace) -> int:
     from .app import serve
 
-    serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path)
+    serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path,
+          workdir=args.workdir, token=not args.no_token)
     return 0
 
 

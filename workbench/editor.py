@@ -1,27 +1,25 @@
-"""GUI panels: the sequence editor (segments, roles, targets, normals, gizmos), IRIS seeds, and the
-robot / environment / sequence pickers with open and save.
+"""GUI panels: the sequence editor (segments, roles, targets, normals, gizmos) and IRIS seeds; the
+Files tab is workbench.files_panel.
 
 Every callback only builds an edited copy of the frozen MotionSequence (workbench.seqfile) and hands
 it to the session, which re-plans in its worker. Callbacks never raise into viser's thread pool:
-`guarded` shows the error in the status line. When the editor writes handle values itself (syncing
-the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
+`guarded` (workbench.guard) shows the error in the status line. When the editor writes handle values
+itself (syncing the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
 """
 
 from __future__ import annotations
 
-import functools
 import threading
-import traceback
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner_core.errors import PlannerError
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES, parse_sequence
+from planner_core.sequence import AUTO, FOOT_OF, FRAMES
 
 from . import seqfile
-from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
+from .files import Workspace
+from .files_panel import FilesPanel
+from .guard import guarded
 
 if TYPE_CHECKING:
     from .app import Workbench
@@ -29,31 +27,12 @@ if TYPE_CHECKING:
 GIZMO_SCALE = 0.12
 
 
-def guarded(method):
-    """Run a GUI callback; ignore it while the editor syncs; show any exception in the status."""
-
-    @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
-        if self.syncing:
-            return None
-        try:
-            return method(self, *args, **kwargs)
-        except (PlannerError, ValueError, OSError) as error:
-            self.wb.set_status(f"**{method.__name__}:** {error}", error=True)
-        except Exception as error:  # a bug: show it, keep the server alive
-            traceback.print_exc()
-            self.wb.set_status(f"**internal error in {method.__name__}:** {type(error).__name__}: {error}", error=True)
-        return None
-
-    return wrapper
-
-
 def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
 
 
 class Editor:
-    def __init__(self, wb: "Workbench", tabs):
+    def __init__(self, wb: "Workbench", tabs, workspace: Workspace):
         self.wb = wb
         self.server = wb.server
         self.syncing = 0
@@ -103,24 +82,21 @@ class Editor:
             self.delete_seed_button.on_click(lambda _: self.on_delete_seed())
             self.seed_status = gui.add_markdown("No extra seeds.")
         with tabs.add_tab("Files"):
-            sequences = list(packaged_sequences())
-            self.robot_dropdown = gui.add_dropdown("Robot", options=packaged_robots(), initial_value=None)
-            self.robot_dropdown.on_update(lambda _: self.on_robot())
-            self.env_dropdown = gui.add_dropdown("Environment", options=packaged_environments(), initial_value=None)
-            self.env_dropdown.on_update(lambda _: self.on_environment())
-            self.sequence_dropdown = gui.add_dropdown("Packaged sequence", options=["(choose)"] + sequences, initial_value="(choose)")
-            self.sequence_dropdown.on_update(lambda _: self.on_packaged_sequence())
-            self.path = gui.add_text("File", str(wb.session.path or "untitled.seq.toml"))
-            self.open_button = gui.add_button("Open", icon="folder-open")
-            self.open_button.on_click(lambda _: self.on_open())
-            self.save_button = gui.add_button("Save", icon="device-floppy")
-            self.save_button.on_click(lambda _: self.on_save())
+            self.files = FilesPanel(wb, self, workspace)
         self.sync()
 
     # -- helpers ------------------------------------------------------------------------------
     @property
     def session(self):
         return self.wb.session
+
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.wb.set_status(text, error=error)
+
+    def reset_selection(self) -> None:
+        """Select the first segment and seed (a new sequence is coming)."""
+        with self.lock:
+            self.segment = self.seed = 0
 
     def _edit(self, sequence) -> int:
         generation = self.session.edit(sequence)
@@ -183,12 +159,7 @@ class Editor:
         self.seed_point.disabled = not seeds
         self.delete_seed_button.disabled = not seeds
         self._sync_seed_gizmos(seeds)
-        robot_name = Path(sequence.robot).stem if sequence.robot.endswith(".toml") else sequence.robot
-        if robot_name in self.robot_dropdown.options:
-            self.robot_dropdown.value = robot_name
-        env_name = Path(sequence.environment).stem if sequence.environment.endswith(".toml") else sequence.environment
-        if env_name in self.env_dropdown.options:
-            self.env_dropdown.value = env_name
+        self.files.sync(sequence)
 
     def _sync_gizmos(self, segment) -> None:
         wanted = {f: np.asarray(v, dtype=float) for f, v in segment.motion.items() if not isinstance(v, str)}
@@ -360,45 +331,3 @@ class Editor:
         gizmo = self.seed_gizmos.get(index)
         if gizmo is not None:
             self.move_seed(index, np.asarray(gizmo.position, dtype=float))
-
-    # -- files --------------------------------------------------------------------------------
-    @guarded
-    def on_robot(self) -> None:
-        name = self.robot_dropdown.value
-        if name and name != Path(self.session.sequence.robot).stem:
-            self.wb.switch_inputs(seqfile.set_robot_environment(self.session.sequence, robot=name))
-
-    @guarded
-    def on_environment(self) -> None:
-        name = self.env_dropdown.value
-        if name and name != Path(self.session.sequence.environment).stem:
-            self.wb.switch_inputs(seqfile.set_robot_environment(self.session.sequence, environment=name))
-
-    @guarded
-    def on_packaged_sequence(self) -> None:
-        name = self.sequence_dropdown.value
-        if name in packaged_sequences():
-            self.open_path(resolve_sequence_path(name))
-
-    @guarded
-    def on_open(self) -> None:
-        self.open_path(Path(self.path.value).expanduser())
-
-    def open_path(self, path: Path) -> None:
-        sequence = parse_sequence(path)
-        with self.lock:
-            self.segment = self.seed = 0
-            self.syncing += 1
-            try:
-                self.path.value = str(path)
-            finally:
-                self.syncing -= 1
-        self.wb.switch_inputs(sequence)
-        self.wb.set_status(f"opened {path}")
-
-    @guarded
-    def on_save(self) -> Path:
-        path = Path(self.path.value).expanduser()
-        saved = seqfile.save_sequence(self.session.sequence, path)
-        self.wb.set_status(f"saved {saved}")
-        return saved

@@ -1,45 +1,39 @@
-"""MotionSequence → `*.seq.toml` text, an atomic save, and the pure edits the editor applies.
+"""MotionSequence → `*.seq.toml` text (tomlkit), an atomic save, and the pure edits the editor applies.
 
-tomllib cannot write, and a sequence needs only a few TOML forms (strings, floats, arrays, inline
-tables, arrays of tables), so this is a small writer rather than a new dependency. Every edit
-returns a new frozen MotionSequence (dataclasses.replace); nothing here plans.
+Saving edits the document the sequence came from where there is one: tomlkit keeps its comments,
+its `name`/`description`, its layout and every value that did not change; segments and seeds that
+moved keep their tables (and the comments in them). Every edit returns a new frozen MotionSequence
+(dataclasses.replace); nothing here plans.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
+import tomlkit
+from tomlkit.exceptions import TOMLKitError
+from tomlkit.items import AoT, Whitespace
 
-from planner_core.geometry import frozen_array
+from planner_core.errors import SpecError
 from planner_core.files import atomic_write_text
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES, MotionSequence, SeedSpec, Segment, sequence_to_table
+from planner_core.geometry import frozen_array
+from planner_core.sequence import AUTO, FOOT_OF, FRAMES, MotionSequence, SeedSpec, Segment, sequence_from_table, sequence_to_table
 
 ROLES = ("fixed", "motion", "free")
+#: the top-level keys a MotionSequence owns; any other key of the original (name, description) is kept
+OWNED_KEYS = ("robot", "environment", "start", "segments", "seeds")
+#: m (or unit-vector components): the loader re-normalises approach normals, which moves them by ~1e-16
+READ_BACK_TOL = 1e-12
 
 
 # ----------------------------------------------------------------------------------------------
 # Writing
-
-
-def _number(value: float) -> str:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"cannot write non-finite number {value} to a sequence file")
-    text = repr(value)  # shortest text that reads back to the same float
-    return text if ("." in text or "e" in text or "inf" in text) else text + ".0"
-
-
-def _vector(values) -> str:
-    return "[" + ", ".join(_number(v) for v in np.asarray(values, dtype=float).reshape(-1)) + "]"
-
-
-def _string(text: str) -> str:
-    return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def _reference(reference: str, folder: Path | None) -> str:
@@ -55,39 +49,117 @@ def _reference(reference: str, folder: Path | None) -> str:
     return str(path)
 
 
-def _value(value) -> str:
-    """A TOML value: string, number, array of numbers or strings, or an inline table."""
-    if isinstance(value, str):
-        return _string(value)
+def _plain(item):
+    """A tomlkit item (or plain value) as plain Python, for comparisons."""
+    return item.unwrap() if hasattr(item, "unwrap") else item
+
+
+def _number(value) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"cannot write non-finite number {value} to a sequence file")
+    return value
+
+
+def _new_item(value):
+    """A fresh tomlkit item in the packaged files' style: tables inline, numbers as floats."""
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{key} = {_value(item)}" for key, item in value.items()) + " }" if value else "{}"
+        table = tomlkit.inline_table()
+        for key, item in value.items():
+            table[key] = _new_item(item)
+        return table
     if isinstance(value, (list, tuple)):
-        if value and isinstance(value[0], str):
-            return "[" + ", ".join(_string(item) for item in value) + "]"
-        return _vector(value)
-    return _number(value)
+        return [item if isinstance(item, str) else _number(item) for item in value]
+    return value if isinstance(value, str) else _number(value)
 
 
-def sequence_to_toml(sequence: MotionSequence, folder: Path | None = None) -> str:
-    """The TOML text of `sequence` (planner_core.sequence.sequence_to_table, written out);
-    robot/environment paths relative to `folder` (the file's)."""
+def _merge(container, values: dict, owned=None) -> None:
+    """Make `container` (a tomlkit table) hold `values`: unchanged items stay as written, dict-valued
+    items are merged key by key, other keys in `owned` (all when None) are dropped."""
+    for key in [k for k in container if (owned is None or k in owned) and k not in values]:
+        del container[key]
+    for key, value in values.items():
+        if key in container and _plain(container[key]) == value:
+            continue
+        if isinstance(value, dict) and key in container and isinstance(_plain(container[key]), dict):
+            _merge(container[key], value)
+        else:
+            container[key] = _new_item(value)
+
+
+def _trimmed(table):
+    """`table` without its trailing blank lines (the array of tables puts one between entries)."""
+    body = table.value.body
+    while body and body[-1][0] is None and isinstance(body[-1][1], Whitespace):
+        body.pop()
+    return table
+
+
+def _pair_entries(old: list[dict], new: list[dict]) -> list[int | None]:
+    """For each new entry, the index of the old table it continues (None: a new table): equal
+    content first (moved or untouched entries keep their comments), then the rest in order."""
+    pairs: list[int | None] = [None] * len(new)
+    free = list(range(len(old)))
+    for i, entry in enumerate(new):
+        for j in ([i] if i in free else []) + free:
+            if old[j] == entry:
+                pairs[i] = j
+                free.remove(j)
+                break
+    for i in range(len(new)):
+        if pairs[i] is None and free:
+            pairs[i] = free.pop(0)
+    return pairs
+
+
+def _merge_tables(document, name: str, entries: list[dict]) -> None:
+    if not entries:
+        document.pop(name, None)
+        return
+    existing = document.get(name)
+    old_tables = list(existing.body) if isinstance(existing, AoT) else []
+    array = tomlkit.aot()
+    for entry, j in zip(entries, _pair_entries([_plain(t) for t in old_tables], entries)):
+        table = _trimmed(old_tables[j]) if j is not None else tomlkit.table()
+        _merge(table, entry)
+        array.append(table)
+    document[name] = array
+
+
+def sequence_to_toml(sequence: MotionSequence, folder: Path | None = None, original: str | None = None) -> str:
+    """The TOML text of `sequence` (planner_core.sequence.sequence_to_table), robot/environment
+    paths relative to `folder` (the file's); `original` is the text of the document to edit."""
     table = sequence_to_table(sequence)
-    lines = [
-        f"robot = {_string(_reference(table['robot'], folder))}",
-        f"environment = {_string(_reference(table['environment'], folder))}",
-    ]
-    if "start" in table:
-        lines += ["", "[start]"] + [f"{key} = {_value(item)}" for key, item in table["start"].items()]
+    table["robot"] = _reference(table["robot"], folder)
+    table["environment"] = _reference(table["environment"], folder)
+    document = tomlkit.document()
+    if original is not None:
+        try:
+            document = tomlkit.parse(original)
+        except TOMLKitError:
+            pass            # not TOML any more: write a fresh document
+    top = {key: table[key] for key in ("robot", "environment", "start") if key in table}
+    _merge(document, top, owned=OWNED_KEYS[:3])
     for name in ("segments", "seeds"):
-        for entry in table.get(name, []):
-            lines += ["", f"[[{name}]]"] + [f"{key} = {_value(item)}" for key, item in entry.items()]
-    return "\n".join(lines) + "\n"
+        _merge_tables(document, name, table.get(name, []))
+    return tomlkit.dumps(document)
 
 
-def save_sequence(sequence: MotionSequence, path: str | Path) -> Path:
-    """Write `sequence` to `path` atomically; a failure leaves an existing file untouched."""
+def save_sequence(sequence: MotionSequence, path: str | Path, original: str | Path | None = None) -> Path:
+    """Write `sequence` to `path` atomically, editing the document at `original` (else the file at
+    `path`, if any); the text is read back and compared with `sequence` (to READ_BACK_TOL) before it
+    replaces the file."""
     path = Path(path).resolve()
-    return atomic_write_text(path, sequence_to_toml(sequence, path.parent))
+    source = Path(original) if original is not None else path
+    try:
+        text = source.read_text(encoding="utf-8") if source.is_file() else None
+    except (OSError, UnicodeDecodeError):
+        text = None
+    written = sequence_to_toml(sequence, path.parent, text)
+    again = sequence_from_table(tomllib.loads(written), path)
+    if not sequences_equal(sequence, again, tol=READ_BACK_TOL):
+        raise SpecError(path, "<file>", "the written sequence does not read back equal (a writer bug; the file was not changed)")
+    return atomic_write_text(path, written)
 
 
 def sequences_equal(a: MotionSequence, b: MotionSequence, tol: float = 0.0) -> bool:
