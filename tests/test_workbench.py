@@ -10,6 +10,7 @@ import base64
 import re
 import time
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -214,6 +215,102 @@ def test_save_and_open(workbench):
     press(files.open_button)
     settle(wb)
     assert wb.session.path == path and wb.session.result.ok
+
+
+def is_error(wb) -> bool:
+    return wb.status_text.startswith("<span style='color:#dc1e1e'>")
+
+
+@pytest.mark.parametrize("name", ["../x.toml", "/tmp/mcplan_outside.seq.toml", "~/x.seq.toml", ".bashrc_like"])
+def test_saves_outside_the_work_folder_are_refused_with_a_status(workbench, name):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = name
+    press(files.save_button)
+    assert is_error(wb) and "save:" in wb.status_text
+    assert not (files.workspace.workdir.parent / "x.toml").exists() and not Path("/tmp/mcplan_outside.seq.toml").exists()
+
+
+def test_opening_a_foreign_file_is_refused_without_echoing_it(workbench):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = "/etc/shadow"
+    press(files.open_button)
+    assert is_error(wb) and "only *.seq.toml" in wb.status_text and "root:" not in wb.status_text
+    outside = files.workspace.workdir.parent / "foreign.toml"
+    outside.write_text('api_token = "hunter2"\n')
+    files.path.value = str(outside)
+    press(files.open_button)
+    assert is_error(wb) and "outside the work folder" in wb.status_text and "api_token" not in wb.status_text
+
+
+def test_overwriting_a_packaged_sequence_needs_confirmation(workbench, tmp_path, monkeypatch):
+    wb, files = workbench, workbench.editor.files
+    packaged = tmp_path / "environments"                   # a source checkout as the work folder
+    (packaged / "sequences").mkdir(parents=True)
+    target = packaged / "sequences" / "g1_knee_knocker.seq.toml"
+    target.write_text(KNEE_KNOCKER.read_text())
+    target.chmod(0o644)
+    monkeypatch.setattr(files, "workspace", Workspace(workdir=tmp_path.resolve(), packaged=(packaged.resolve(),)))
+    edited = seqfile.set_duration(wb.session.sequence, 0, 2.75)
+    monkeypatch.setattr(wb.session, "sequence", edited)
+    files.path.value = "environments/sequences/g1_knee_knocker.seq.toml"
+    press(files.save_button)
+    assert "confirm" in wb.status_text and target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.cancel_overwrite_button)
+    assert wb.status_text == "save cancelled" and files.confirm_dialog is None
+    assert target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.save_button)
+    press(files.overwrite_button)
+    assert wb.status_text.startswith("saved") and parse_sequence(target).segments[0].duration == 2.75
+    assert "# 1: left hand" in target.read_text() and (target.stat().st_mode & 0o777) == 0o644
+
+
+def buttons(wb) -> list[tuple[str, object]]:
+    """Every button of the workbench's panels, by attribute name."""
+    found = []
+    for owner in (wb, wb.editor, wb.editor.files):
+        for name, value in vars(owner).items():
+            if isinstance(value, viser.GuiButtonHandle):
+                found.append((f"{type(owner).__name__}.{name}", value))
+    return found
+
+
+def clicked_method(button) -> tuple[object, str]:
+    """The panel object and the name of the method a button's click callback calls."""
+    (callback,) = button._impl.update_cb
+    owner = next(cell.cell_contents for cell in callback.__closure__ if not callable(cell.cell_contents))
+    (name,) = [n for n in callback.__code__.co_names if n.startswith("on_")]
+    return owner, name
+
+
+def test_every_button_reports_its_errors_in_the_status(workbench, monkeypatch):
+    """Each button's callback is guarded on its own panel, and an exception in it reaches the status
+    line (Workbench buttons too: they have no `wb`)."""
+    wb = workbench
+    found = buttons(wb)
+    assert {"Workbench.json_button", "Workbench.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
+    for label, button in found:
+        owner, name = clicked_method(button)
+        assert hasattr(getattr(type(owner), name), "__wrapped__"), f"{label} calls {name}, which is not guarded"
+
+        def failing(self, *args, **kwargs):
+            raise RuntimeError(f"boom in {label}")
+
+        failing.__name__ = name
+        from workbench.guard import guarded
+
+        with monkeypatch.context() as patch:
+            patch.setattr(type(owner), name, guarded(failing))
+            wb.set_status("ready")
+            press(button)
+        assert is_error(wb) and f"boom in {label}" in wb.status_text, label
+
+
+def test_export_of_an_infeasible_plan_says_why(workbench, monkeypatch):
+    wb = workbench
+    monkeypatch.setattr(wb.session, "result", replace(wb.session.result, plan=None))
+    wb.set_status("ready")
+    press(wb.json_button)
+    assert is_error(wb) and "download json:" in wb.status_text and "no plan to export" in wb.status_text
 
 
 def test_plan_json_download(workbench):
