@@ -22,7 +22,7 @@ import tomlkit
 from ..dynamic.options import DynamicOptions
 from ..errors import SpecError
 from ..files import atomic_write_text
-from ..robot import resolve_profile
+from ..robot.model_files import resolve_profile
 from ..scene import scene_from_table
 from ..sequence import resolve_robot_reference, sequence_from_table
 from ..spec import read_toml
