@@ -25,6 +25,7 @@ from planner_core.ik import FrameFollower, guide_configuration
 
 from . import export
 from .editor import Editor
+from .files import Workspace
 from .guard import guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
 from .plots import Plots
@@ -50,7 +51,8 @@ def absolute_references(sequence: MotionSequence) -> MotionSequence:
 class Workbench:
     """Server-side state shared by every connected tab."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET):
+    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+                 workspace: Workspace | None = None):
         self.server, self.session, self.dynamic_target = server, session, dynamic_target
         self.syncing = 0
         self.time = 0.0
@@ -73,7 +75,7 @@ class Workbench:
         gui = server.gui
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
-        self.editor = Editor(self, tabs)
+        self.editor = Editor(self, tabs, workspace or Workspace.at())
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())
@@ -308,9 +310,11 @@ class Workbench:
         self.session.close()
 
 
-def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
-    """Populate `server` with the workbench for `session`; returns the shared state."""
+def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+              workspace: Workspace | None = None) -> Workbench:
+    """Populate `server` with the workbench for `session`; returns the shared state. Files open and
+    save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
-    return Workbench(server, session, dynamic_target=dynamic_target)
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)

@@ -8,6 +8,8 @@ import time
 
 from planner_core.errors import PlannerError
 
+from .sweep_commands import add_sweep_commands
+
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 
@@ -24,6 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     serve.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default: {DEFAULT_HOST}, this machine only)")
     serve.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
+    serve.add_argument("--workdir", default=None, help="folder the Files tab opens and saves in (default: the current directory)")
+    serve.add_argument("--no-token", action="store_true",
+                       help="serve without the URL token (other origins are still refused); for trusted single-user machines")
     serve.set_defaults(handler=run_serve)
 
     plan = commands.add_parser("plan", help="plan a motion sequence headless and print a stage table")
@@ -42,27 +47,36 @@ def build_parser() -> argparse.ArgumentParser:
     reach.add_argument("robot", help="robot profile name (g1, talos, valkyrie, ergocub) or TOML path")
     reach.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     reach.set_defaults(handler=run_reach)
+    add_sweep_commands(commands)
     return parser
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path)
+    serve(sequence=args.sequence, robot=args.robot, env=args.env, host=args.host, port=args.port, robot_path=args.robot_path,
+          workdir=args.workdir, token=not args.no_token)
     return 0
 
 
 def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
-          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None) -> None:
+          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None,
+          workdir: str | None = None, token: bool = True) -> None:
     """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`."""
-    import viser
-
+    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`
+    (127.0.0.1 by default); only pages of its own origin holding the printed URL's token connect
+    (workbench.security; none needed with `token=False`). Files open and save in `workdir`
+    (default: the current directory)."""
     from .app import build_app
+    from .files import Workspace
+    from .security import new_token, start_server
     from .session import Session
 
+    workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    server = viser.ViserServer(host=host, port=port)
-    workbench = build_app(server, session)
-    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
+    running = start_server(host, port, new_token() if token else None)
+    server = running.server
+    workbench = build_app(server, session, workspace=workspace)
+    print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
+          f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
     try:
         while True:
             time.sleep(1.0)

@@ -13,6 +13,22 @@ from ..sequence import MotionSequence, PlannedSequence
 from .solvers import SolveStatus
 
 
+#: Where a seed came from: placed by the planner, the environment's [[seeds]], the sequence's.
+AUTO, SCENE, SEQUENCE = "auto", "scene", "sequence"
+ORIGINS = (AUTO, SCENE, SEQUENCE)
+
+
+@dataclass(frozen=True, eq=False)
+class PlacedSeed:
+    """A seed that got its own region: `point` (world m), `origin` (one of ORIGINS) and `region`,
+    its region's index (into the frame's list while planning, into KinematicPlan.regions after)."""
+
+    frame: str
+    point: np.ndarray
+    origin: str
+    region: int
+
+
 @dataclass(frozen=True, eq=False)
 class BezierPiece:
     """Position of one frame on [t0, t1] (s), Bernstein control points (n+1 × 3, world m),
@@ -71,6 +87,8 @@ class KinematicPlan:
     re-plan has polygonal 0 and no polygonal_solver. `solvers` says which solver produced each OCP
     ("CLARABEL", or "SCS" when the fallback was needed; solvers.KEPT for a reused OCP (7)). A plan
     exists only when every OCP was solved: `status` is OPTIMAL.
+    `seeds` are the seeds that got their own region: the scene's, the sequence's and those the
+    planner placed automatically to connect a frame's legs.
     """
 
     robot: str
@@ -83,6 +101,7 @@ class KinematicPlan:
     timings_s: Mapping[str, float]
     solvers: Mapping[str, str]
     status: SolveStatus = SolveStatus.OPTIMAL
+    seeds: tuple[PlacedSeed, ...] = ()
 
     @property
     def duration(self) -> float:
