@@ -6,8 +6,11 @@
 
 For each robot: plan_kinematic on environments/sequences/<robot>_knee_knocker.seq.toml, then
 plan_dynamic (wall time measured around it), then planner_core.verify_dynamic with the Bézier targets of
-every contact frame at the end of its segment. Bars (issue "Dynamic stage"): converged; |tau| <= limit;
-friction violation <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/s); penetration <= 1 cm;
+every contact frame at the end of its segment. Bars (issues "Dynamic stage" and "Real contacts"): converged; |tau| <= 0.9 limit;
+friction beyond 0.8 mu <= 1e-3 (x body weight); joint limits; no foot slip (<= 1 cm/s); every link not in
+contact >= 1 cm from the obstacles; the visual meshes' hulls <= 5 mm inside an obstacle or the floor; every
+force-carrying hand <= 1 cm from what it pushes on, its contact patch on the surface and facing it; a
+holding hand's normal force >= 5 N;
 base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
 Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub). Two rows go beyond the issue's list:
 contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0.05 rad of their surface)
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -90,11 +94,16 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
     check = verification.check
     bars = [
         ("converged", r.converged, f"{r.status}, {r.iterations} it, gap {r.gap:.1e}"),
-        ("|tau| <= limit", check("torque_limits").passed, f"max ratio {check('torque_limits').value:.3f}"),
-        ("friction <= 1e-3", check("friction").passed, f"{check('friction').value:.2e}"),
+        ("|tau| <= 0.9 limit", check("torque_limits").passed, f"max ratio {check('torque_limits').value:.3f}"),
+        ("friction 0.8 mu <= 1e-3", check("friction").passed, f"{check('friction').value:.2e}"),
         ("joint limits", check("joint_limits").passed, f"{check('joint_limits').value:.2e} rad"),
         ("no slip <= 1 cm/s", check("no_slip").passed, f"{100 * check('no_slip').value:.2f} cm/s"),
-        ("penetration <= 1 cm", check("clearance").passed, f"min distance {100 * check('clearance').value:.2f} cm ({check('clearance').detail.split(', ')[-1]})"),
+        ("clearance >= 1 cm", check("clearance").passed, f"min distance {100 * check('clearance').value:.2f} cm ({check('clearance').detail.split(', ')[-1]})"),
+        ("visual hulls <= 5 mm in", check("visual_depth").passed, f"max depth {1000 * check('visual_depth').value:.1f} mm ({check('visual_depth').detail.split(', ')[-1]})"),
+        ("holding hands <= 1 cm off", check("hand_gap").passed, f"max gap {1000 * check('hand_gap').value:.1f} mm ({check('hand_gap').detail.split(', ')[-1]})"),
+        ("patch on surface, facing", check("patch_on_surface").passed and check("palm_facing").passed,
+         f"{1000 * check('patch_on_surface').value:.1f} mm, {math.degrees(check('palm_facing').value):.1f} deg"),
+        ("hand force >= 5 N", check("hand_normal_force").passed, f"least {check('hand_normal_force').value:.1f} N"),
         ("ends past sill", check("ends_past_obstacles").passed, ""),
         ("ends on both feet", check("ends_on_both_feet").passed, ""),
         ("targets <= 3 cm", check("contact_targets").passed if targets else True,
@@ -102,7 +111,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
          if targets else "no contact targets"),
         ("RNEA (independent)", check("rnea_torque").passed and check("rnea_base").passed,
          f"{check('rnea_torque').value:.1e} N·m, base {check('rnea_base').value:.1e}"),
-        ("CoP in sole", check("centre_of_pressure").passed, f"{1000 * check('centre_of_pressure').value:.2f} mm"),
+        ("CoP in 0.8 sole", check("centre_of_pressure").passed, f"{1000 * check('centre_of_pressure').value:.2f} mm"),
         ("contacts hold", all(check(n).passed for n in ("contact_drift", "sole_height", "sole_tilt")),
          f"drift {100 * check('contact_drift').value:.2f} cm, sole height {100 * check('sole_height').value:.2f} cm, "
          f"tilt {check('sole_tilt').value:.3f} rad"),

@@ -8,7 +8,8 @@ Two geometries, both posed with Pinocchio at the knots and every knots.SAMPLE_SP
 - the visual meshes, each as its own convex hull (coal, not decimated; never used by the planner):
   no link deeper than TOL_VISUAL_DEPTH in an obstacle or below an unbounded floor surface, and every
   hand that carries force within TOL_HAND_GAP of the obstacle it pushes on.
-And for hands with a contact patch (robot.hand_patches), at the knots of their contacts: the patch on
+And for hands with a contact patch (robot.hand_patches), at the knots of their contacts but the one
+where they let go: the patch on
 the surface's plane (TOL_PATCH_HEIGHT) and its outward normal against the surface's (TOL_PALM_ANGLE).
 """
 
@@ -168,7 +169,8 @@ def patch_checks(robot, model: pin.Model, t: np.ndarray, q: np.ndarray, spans) -
             continue
         fid = robot.contact_frame_id(hand)
         point, normal = np.asarray(span["point"], dtype=float), np.asarray(span["normal"], dtype=float)
-        for k in np.flatnonzero((t >= span["t0"] - 1e-9) & (t <= span["t1"] + 1e-9)):
+        # [t0, t1): at t1 the hand lets go (the knot belongs to the next segment, as for no_slip)
+        for k in np.flatnonzero((t >= span["t0"] - 1e-9) & ((t < span["t1"] - 1e-9) | (span["t1"] >= t[-1] - 1e-9))):
             pin.framesForwardKinematics(model, data, q[k])
             M = data.oMf[fid]
             h = abs(float((M.translation - point) @ normal))

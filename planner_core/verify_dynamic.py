@@ -35,7 +35,7 @@ HANDS = ("LH", "RH")
 #: Tolerances (named so that the report states them).
 TOL_RNEA = 1e-3              # N·m (actuated) and N / N·m (free-flyer rows)
 TOL_INTEGRATION = 1e-6       # rad/s or m/s
-TOL_TORQUE_RATIO = 1.0 + 1e-6
+TOL_TORQUE_RATIO = 1e-6       # beyond TORQUE_SHARE
 TOL_JOINT_LIMIT = 1e-3       # rad
 TOL_FRICTION = 1e-3          # × body weight
 TOL_COP = 1e-3               # m outside the sole rectangle
@@ -44,7 +44,14 @@ TOL_SPIN = 0.1               # rad/s of a sole in contact: its toe, 10 cm out, t
 TOL_FREE_FORCE = 1e-9        # N: wrench rows of a frame not in contact
 TOL_TARGET = 0.03            # m
 TOL_DRIFT = 0.01             # m a contact point may move from where its contact began
-TOL_SOLE_HEIGHT = 0.01       # m between a sole centre in contact and its surface plane
+TOL_SOLE_HEIGHT = 0.002      # m between a sole centre in contact and its surface plane
+#: Margins every plan keeps (issue 19): the share of μ the tangential force may use, of the sole's half
+#: extents the centre of pressure may reach, of each torque limit |tau| may reach; the least normal
+#: force (N) of a holding hand.
+FRICTION_SHARE = 0.8
+COP_SHARE = 0.8
+TORQUE_SHARE = 0.9
+HAND_MIN_FORCE = 5.0
 TOL_SOLE_TILT = 0.05         # rad between a sole in contact and its surface (about 3 deg)
 
 
@@ -114,6 +121,7 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
     fids = {f: robot.contact_frame_id(f) for f in FEET + HANDS}   # a hand's force acts at its contact patch
     rnea_worst, base_worst, integ_worst, jumps = 0.0, 0.0, 0.0, [0.0]
     slip, spin, friction, cop, free_force = 0.0, 0.0, 0.0, 0.0, 0.0
+    hand_force = (np.inf, "none")      # least normal force (N) of a holding hand, and where
     drift, sole_height, sole_tilt = (0.0, ""), 0.0, 0.0
     contact_start = {}     # (frame, span t0) -> contact point at the span's first knot (world m)
     # The sole frame (centre of the sole, axes of the standing foot) on the body that touches: the foot
@@ -138,7 +146,9 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
             normal = np.asarray(span["normal"], dtype=float)
             fn = float(w[:3] @ normal)
             ft = float(np.linalg.norm(w[:3] - fn * normal))
-            friction = max(friction, max(0.0, ft - span["mu"] * fn, -fn) / weight)
+            friction = max(friction, max(0.0, ft - FRICTION_SHARE * span["mu"] * fn, -fn) / weight)
+            if f in HANDS:
+                hand_force = min(hand_force, (fn, f"{f} at t={t[k]:.2f} s"))
             oMf = data.oMf[fids[f]]
             if f in FEET:
                 oMs = data.oMi[contact_joint[f]] * soles[f]
@@ -147,7 +157,7 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
                 f_local, m_local = R.T @ w[:3], R.T @ moment
                 if f_local[2] > 1e-6:
                     cop_xy = np.array([-m_local[1], m_local[0]]) / f_local[2]
-                    cop = max(cop, float(np.linalg.norm(np.maximum(0.0, np.abs(cop_xy) - robot.sole_half_extents[f]))))
+                    cop = max(cop, float(np.linalg.norm(np.maximum(0.0, np.abs(cop_xy) - COP_SHARE * robot.sole_half_extents[f]))))
                 # velocity of the sole body (last joint below the foot frame) at the sole centre
                 joint = contact_joint[f]
                 oMi = data.oMi[joint]
@@ -202,10 +212,14 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
         Check("rnea_torque", rnea_worst <= TOL_RNEA, rnea_worst, TOL_RNEA, "max |RNEA(q,v,a) - J^T f - tau| over actuated joints (N·m)"),
         Check("rnea_base", base_worst <= TOL_RNEA, base_worst, TOL_RNEA, "max free-flyer residual (N, N·m): no force on the base but contacts"),
         Check("integration", integ_worst <= TOL_INTEGRATION, integ_worst, TOL_INTEGRATION, "max |(q[k+1] ⊖ q[k])/dt - v[k+1]|"),
-        Check("torque_limits", ratio <= TOL_TORQUE_RATIO, ratio, TOL_TORQUE_RATIO, "max |tau| / limit"),
+        Check("torque_limits", ratio <= TORQUE_SHARE + TOL_TORQUE_RATIO, ratio, TORQUE_SHARE + TOL_TORQUE_RATIO,
+              "max |tau| / limit, every joint (held ones with their holding torques)"),
         Check("joint_limits", joint_violation <= TOL_JOINT_LIMIT, joint_violation, TOL_JOINT_LIMIT, "rad beyond a position limit"),
-        Check("friction", friction <= TOL_FRICTION, friction, TOL_FRICTION, "max(|f_t| - mu f_n, -f_n) / (m g), circular cone"),
-        Check("centre_of_pressure", cop <= TOL_COP, cop, TOL_COP, "m outside the sole rectangle"),
+        Check("friction", friction <= TOL_FRICTION, friction, TOL_FRICTION,
+              f"max(|f_t| - {FRICTION_SHARE:g} mu f_n, -f_n) / (m g), circular cone"),
+        Check("centre_of_pressure", cop <= TOL_COP, cop, TOL_COP, f"m outside {COP_SHARE:g} of the sole rectangle's half extents"),
+        Check("hand_normal_force", hand_force[0] >= HAND_MIN_FORCE, float(hand_force[0]), HAND_MIN_FORCE,
+              f"least normal force (N) of a holding hand, {hand_force[1]}"),
         Check("no_slip", slip <= TOL_SLIP, slip, TOL_SLIP, "max speed (m/s) of a contact point (sole centre, hand frame) over [t0, t1) of its contacts"),
         Check("contact_drift", drift[0] <= TOL_DRIFT, drift[0], TOL_DRIFT,
               f"max distance (m) a contact point (sole centre, hand frame) moved from where its contact began, {drift[1] or 'none'}"),

@@ -114,3 +114,23 @@ def test_hand_targets_put_the_patch_on_the_jamb(name):
         assert abs(float(surface.distance(contact.point))) < 1e-9
         frame_target = planned.targets[j][hand]
         assert np.allclose(frame_target, contact.point + robot.hand_patches[hand].depth * surface.normal)
+
+
+@pytest.mark.slow
+def test_g1_crossing_holds_the_jambs_with_its_hand_patches():
+    """The G1 knee-knocker crossing (the dynamic stage, ~6-9 s on an idle 2-core machine): while a hand
+    holds a jamb its contact patch is on the jamb's face (<= 5 mm) and faces it (<= 15 deg)."""
+    from planner_core.dynamic import plan_dynamic
+    from planner_core.kinematic import plan_kinematic
+    from planner_core.verify_dynamic import verify_dynamic
+
+    robot, scene = _robot("g1"), load_scene("knee_knocker")
+    sequence = load_sequence("environments/sequences/g1_knee_knocker.seq.toml", scene, robot)
+    plan = plan_dynamic(plan_kinematic(scene, robot, sequence), robot, scene)
+    assert {span.frame for span in plan.contacts} >= {"LH", "RH"}
+    report = verify_dynamic(plan, robot, scene)
+    for name in ("patch_on_surface", "palm_facing", "hand_gap"):
+        check = report.check(name)
+        assert check.passed, (name, check.value, check.detail)
+    assert report.check("patch_on_surface").value <= 0.005
+    assert report.check("palm_facing").value <= np.radians(15.0)

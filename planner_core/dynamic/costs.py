@@ -149,7 +149,8 @@ def contact_costs(costs: NodeCosts, ctx: NodeContext, forces: bool = True) -> No
         if not forces:
             continue
         mu = (1.0 - options.friction_margin) * options.mu(surface.name)
-        cone = crocoddyl.FrictionCone(R, mu, options.friction_facets, True, options.normal_force_margin * layout.robot.mass * 9.81)
+        least = options.normal_force_margin * layout.robot.mass * 9.81
+        cone = crocoddyl.FrictionCone(R, mu, options.friction_facets, True, least if frame in FEET else max(least, options.hand_min_force))
         costs.add(f"friction_{frame}", crocoddyl.ResidualModelContactFrictionCone(layout.state, fid, cone, costs.nu),
                   w.friction * layout.weight_scale,
                   crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)), contact=True)

@@ -138,9 +138,10 @@ class ContactOptions:
                                           metadata={"doc": "Coulomb μ per surface name, each in (0, 2]; others use default_friction"})
     default_friction: float = number(DEFAULT_FRICTION, 0.0, 2.0, "μ of a surface not in friction", open_low=True)
     friction_facets: int = number(4, 4, 32, "facets of the inner linearised friction cone (even)", integer=True, even=True)
-    friction_margin: float = number(0.1, 0.0, 1.0, "fraction of μ kept free in the cone barrier (the checks use μ)", open_high=True)
+    friction_margin: float = number(0.2, 0.0, 1.0, "fraction of μ kept free in the cone barrier (the checks use μ)", open_high=True)
     normal_force_margin: float = number(3e-3, 0.0, 1.0, "× body weight: least normal force of every contact in the cone barrier", open_high=True)
-    cop_margin: float = number(0.1, 0.0, 1.0, "fraction of the sole half-extents kept free of the centre of pressure", open_high=True)
+    hand_min_force: float = number(5.0, 0.0, 1e3, "N: least normal force of a holding hand in the cone barrier")
+    cop_margin: float = number(0.2, 0.0, 1.0, "fraction of the sole half-extents kept free of the centre of pressure", open_high=True)
     damping: float = number(20.0, 0.0, 1e3, "1/s: Baumgarte velocity gain (stable iff damping·dt < 2)")
     stiffness: float = number(44.0, 0.0, 1e5, "1/s²: Baumgarte position gain (stable iff stiffness·dt² < 4 - 2 damping·dt)")
     inverse_damping: float = number(0.0, 0.0, 1.0, "damping of the contact dynamics' J M⁻¹ Jᵀ (Crocoddyl's JMinvJt_damping)")
@@ -166,7 +167,7 @@ class LimitOptions:
 
     joint_margin: float = number(0.08, 0.0, 0.5, "rad kept from each joint position limit (less where the standing pose is closer)")
     velocity_fraction: float = number(0.9, 0.0, 1.0, "fraction of the joint speed limits in the limit barrier", open_low=True)
-    torque_fraction: float = number(1.0, 0.0, 1.0, "fraction of the torque limits in the control box", open_low=True)
+    torque_fraction: float = number(0.9, 0.0, 1.0, "fraction of the torque limits in the control box", open_low=True)
     torque_barrier_fraction: float = number(0.95, 0.0, 1.0, "fraction of those where the fddp solver's torque barrier acts", open_low=True)
 
     def __post_init__(self):
