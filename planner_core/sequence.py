@@ -18,7 +18,7 @@ import numpy as np
 from .errors import SpecError
 from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
-from .scene import Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
+from .scene import Scene, Start, Surface, check_seed, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
 AUTO = "auto"
@@ -275,25 +275,16 @@ def check_target(scene: Scene, robot, target: np.ndarray, where, field: str, fra
     check_seed(grown, target, where=where, field=field, what=f"{frame} target")
 
 
-def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> MotionSequence:
-    """Read a `*.seq.toml`, check it against its scene and robot (loaded unless given)."""
-    from .robot import load_robot  # robot loading pulls in Pinocchio; keep parsing light
+def load_sequence(path: str | Path, scene: Scene, robot) -> MotionSequence:
+    """Read a `*.seq.toml` and check it against `scene` and `robot` (planner_core.inputs.read_inputs
+    also loads the scene and robot it names)."""
+    sequence = parse_sequence(Path(path))
+    check_sequence(sequence, scene, robot)
+    return sequence
 
-    path = Path(path)
-    sequence = parse_sequence(path)
-    try:
-        scene = scene or load_scene(sequence.environment)
-    except SpecError as error:
-        if error.field == "environment":
-            raise SpecError(path, "environment", error.problem) from None
-        raise
-    try:
-        robot = robot or load_robot(sequence.robot)
-    except SpecError as error:
-        if error.field in ("robot", "<file>"):
-            raise SpecError(path, "robot", error.problem) from None
-        raise
+
+def check_sequence(sequence: MotionSequence, scene: Scene, robot) -> None:
+    """SpecError unless every target and seed of `sequence` is valid in `scene` for `robot`."""
     plan_targets(sequence, scene, robot)
     for i, seed in enumerate(sequence.seeds):
-        check_seed(scene, seed.point, where=path, field=f"seeds[{i}].point")
-    return sequence
+        check_seed(scene, seed.point, where=sequence.path or "sequence", field=f"seeds[{i}].point")

@@ -7,7 +7,9 @@ changed; the sequence TOML writer round-trip; the dynamic job machinery against 
 from __future__ import annotations
 
 import base64
+import os
 import re
+import signal
 import time
 import tomllib
 from pathlib import Path
@@ -18,6 +20,9 @@ import pytest
 
 viser = pytest.importorskip("viser")
 
+from planner_core.dynamic.result import ContactSpan, DynamicPlan  # noqa: E402
+from planner_core.inputs import load_plan  # noqa: E402
+from planner_core.plan_io import plan_to_dict  # noqa: E402
 from planner_core.sequence import parse_sequence  # noqa: E402
 from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
@@ -249,7 +254,8 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     state = wb.job.wait(60.0)
     assert state.status == "done", state.error
     assert state.history and state.history[-1][0] == 5
-    assert wb.source.value == "dynamic result" and wb.dynamic["q"]
+    assert isinstance(state.result, DynamicPlan) and wb.dynamic is state.result
+    assert wb.source.value == "dynamic result" and len(wb.dynamic.q) == 11
     assert "done" in wb.job_status.content
     assert not wb.run_button.disabled
     assert len(wb.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
@@ -257,19 +263,43 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     wb.source.value = "kinematic guide"
 
 
-def test_dynamic_job_cancel_within_one_second():
-    job = DynamicJob(JobRequest(sequence_toml=seqfile.sequence_to_toml(parse_sequence(KNEE_KNOCKER)), kinematic=False),
-                     target="dynamic_standin:slow_plan")
+def started_slow_job(wb) -> DynamicJob:
+    """A job of the stand-in that iterates every 50 ms, on the workbench's plan, once it iterates."""
+    job = DynamicJob(JobRequest.for_plan(wb.session.result.plan), target="dynamic_standin:slow_plan")
     job.start()
     deadline = time.monotonic() + 60.0
     while not job.state.history and time.monotonic() < deadline:
         time.sleep(0.05)
     assert job.state.history, job.state.error
+    return job
+
+
+def test_the_job_gets_the_plan_the_gui_holds(workbench):
+    """The request carries the session's kinematic plan as a plan document; the child rebuilds that
+    plan from it (no re-planning) with the same curves."""
+    plan = workbench.session.result.plan
+    request = JobRequest.for_plan(plan, robot_path=None)
+    assert request.plan["kinematic"]["frames"]["LH"] == plan_to_dict(plan)["kinematic"]["frames"]["LH"]
+    rebuilt = load_plan(request.plan, request.where).plan
+    times = np.linspace(0.0, plan.duration, 50)
+    for frame, trajectory in plan.trajectories.items():
+        assert np.array_equal(rebuilt.trajectories[frame].position(times), trajectory.position(times)), frame
+
+
+def test_dynamic_job_cancel_within_one_second(workbench):
+    job = started_slow_job(workbench)
     started = time.perf_counter()
     job.cancel()
     assert time.perf_counter() - started <= 1.0
     assert job.state.status == "cancelled"
     assert not job._process.is_alive()
+
+
+def test_a_killed_worker_is_reported(workbench):
+    job = started_slow_job(workbench)
+    os.kill(job._process.pid, signal.SIGKILL)
+    state = job.wait(10.0)
+    assert state.status == "failed" and "killed by signal 9 (SIGKILL)" in state.error, state.error
 
 
 @pytest.mark.parametrize("target, text", [("dynamic_standin:crashing_plan", "stand-in solver exploded"),
@@ -312,12 +342,9 @@ def test_html_recording_is_self_contained(workbench):
 def test_friction_margin_uses_the_touched_surface_normal():
     """A hand on a jamb (normal along +y): pushing along the normal has margin μ|f|, a force
     along the wall with the same size has a negative margin; outside the span there is none."""
-    result = {
-        "t": [0.0, 1.0, 2.0],
-        "contacts": [{"frame": "LH", "t0": 0.5, "t1": 2.0, "normal": [0.0, 1.0, 0.0], "mu": 0.5}],
-        "forces": {"LH": [[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]]},
-    }
-    labels, (t, normal, margin) = force_series(result)
+    jamb = ContactSpan("LH", 0.5, 2.0, "jamb", (0.0, 0.3, 1.0), (0.0, 1.0, 0.0), 0.5)
+    forces = {"LH": np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]])}
+    labels, (t, normal, margin) = force_series(np.array([0.0, 1.0, 2.0]), forces, [jamb])
     assert labels == ["LH normal (N)", "LH friction margin (N)"]
     assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
     assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])

@@ -10,13 +10,13 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.dynamic.result import DynamicPlan
 from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
 from planner_core.sequence import MotionSequence
@@ -26,25 +26,14 @@ from planner_core.ik import FrameFollower, guide_configuration
 from . import export
 from .editor import Editor
 from .guard import guarded
-from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .jobs import ACTIVE, DEFAULT_TARGET, DynamicJob, JobRequest, JobState, JobStatus
 from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
-from .seqfile import sequence_to_toml
 from .session import PlanResult, Session
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
-
-
-def absolute_references(sequence: MotionSequence) -> MotionSequence:
-    """Robot/environment paths made absolute (names stay names), for a file written elsewhere."""
-    def fix(reference: str) -> str:
-        if reference.endswith(".toml") or "/" in reference:
-            return str(Path(reference).resolve())
-        return reference
-
-    return replace(sequence, robot=fix(sequence.robot), environment=fix(sequence.environment))
 
 
 class Workbench:
@@ -57,7 +46,7 @@ class Workbench:
         self.playing = False
         self.job: DynamicJob | None = None
         self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
-        self.dynamic: dict | None = None
+        self.dynamic: DynamicPlan | None = None
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -150,7 +139,7 @@ class Workbench:
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
-        self.session.load_inputs(sequence)
+        self.session.switch_inputs(sequence)
 
     def _reach(self):
         try:
@@ -161,8 +150,8 @@ class Workbench:
 
     # -- time ---------------------------------------------------------------------------------
     def configuration_at(self, t: float) -> np.ndarray:
-        if self.source.value == "dynamic result" and self.dynamic and self.dynamic.get("q"):
-            return interpolate_configuration(self.session.robot.model, np.asarray(self.dynamic["t"]), np.asarray(self.dynamic["q"]), t)
+        if self.source.value == "dynamic result" and self.dynamic is not None and len(self.dynamic.q):
+            return interpolate_configuration(self.session.robot.model, self.dynamic.t, self.dynamic.q, t)
         result = self.session.result
         plan = result.plan if result is not None and result.plan is not None else self.view.plan
         robot = self.session.robot
@@ -220,17 +209,16 @@ class Workbench:
     def on_run(self) -> None:
         if self.job is not None and self.job.running:
             return
+        result = self.session.result
+        if result is None or result.plan is None:
+            raise ValueError("no kinematic plan to start from: fix the sequence first")
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
             options = DynamicOptions.for_robot(self.session.robot, threads=1)
             self.iteration_budget = options.max_iterations
-            request = JobRequest(
-                sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
-                folder=str(self.session.path.parent) if self.session.path else "",
-                robot_path=self.session.robot_path,
-                options=options.to_dict(),
-            )
+            request = JobRequest.for_plan(result.plan, where=self.session.path, robot_path=self.session.robot_path,
+                                          options=options.to_dict())
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -249,7 +237,7 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        if state.status in ("starting", "running"):
+        if state.status in ACTIVE:
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
             self.progress.value = float(min(100.0, 100.0 * state.iteration / self.iteration_budget))
@@ -258,18 +246,16 @@ class Workbench:
             return
         self.run_button.disabled = False
         self.cancel_button.disabled = True
-        if state.status == "done":
+        if state.status is JobStatus.DONE:
             self.progress.value = 100.0
-            self.dynamic = state.result
-            result = dict(state.result or {})
-            result.setdefault("history", state.history)
-            self.plots.show_result(result, self.session.robot.torque_limit)
-            report = result.get("report", {})
-            summary = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in report.items())
-            self.job_status.content = f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {summary or 'no report'}"
-            if self.dynamic.get("q"):
+            self.dynamic = plan = state.result
+            self.plots.show_result(plan, self.session.robot.torque_limit)
+            report = plan.report
+            self.job_status.content = (f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {report.status}, "
+                                       f"{report.iterations} iterations, cost {report.cost:.4g}")
+            if len(plan.q):
                 self.source.value = "dynamic result"
-        elif state.status == "cancelled":
+        elif state.status is JobStatus.CANCELLED:
             self.job_status.content = f"⏹ dynamic job cancelled after {state.iteration} iterations"
         else:
             first = (state.error or "unknown error").strip().splitlines()[0]

@@ -73,25 +73,15 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
         server.stop()
 
 
-def load_inputs(sequence_path: str, robot_path: str | None):
-    """Scene, robot and validated sequence of a sequence file."""
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import load_sequence, parse_sequence
-
-    parsed = parse_sequence(sequence_path)
-    scene = load_scene(parsed.environment)
-    robot = load_robot(parsed.robot, search_path=robot_path)
-    return scene, robot, load_sequence(sequence_path, scene, robot)
-
-
 def run_plan(args: argparse.Namespace) -> int:
+    from planner_core.inputs import read_inputs
     from planner_core.kinematic import plan_kinematic
     from planner_core.plan_io import write_plan
     from planner_core.reach import reach_polytopes
     from planner_core.verify import verify_kinematic
 
-    scene, robot, sequence = load_inputs(args.sequence, args.robot_path)
+    inputs = read_inputs(args.sequence, args.robot_path)
+    scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
     plan = plan_kinematic(scene, robot, sequence)
     print(stage_table(plan))
     reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
@@ -134,23 +124,17 @@ def stage_table(plan) -> str:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document
+    from planner_core.inputs import read_plan
     from planner_core.reach import reach_polytopes
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import sequence_from_table
     from planner_core.verify import verify_kinematic
 
-    document = read_plan_document(args.plan)
-    sequence = sequence_from_table(document["sequence"], args.plan)
-    scene = load_scene(sequence.environment)
-    robot = load_robot(sequence.robot, search_path=args.robot_path)
-    plan = kinematic_plan_from_dict(document, args.plan, scene, robot)
+    loaded = read_plan(args.plan, args.robot_path)
+    plan, scene, robot = loaded.plan, loaded.inputs.scene, loaded.inputs.robot
     reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
-    if "dynamic" in document:
+    if "dynamic" in loaded.document:
         from planner_core.verify_dynamic import contact_targets, verify_dynamic
 
-        reports.append(("dynamic", verify_dynamic(document["dynamic"], robot, scene, targets=contact_targets(plan))))
+        reports.append(("dynamic", verify_dynamic(loaded.document["dynamic"], robot, scene, targets=contact_targets(plan))))
     for stage, report in reports:
         print(f"{stage} plan:\n{report.table()}")
     failed = sum(len(report.failed) for _, report in reports)

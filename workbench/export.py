@@ -1,9 +1,5 @@
 """Exports: the plan JSON (planner_core.plan_io's format, docs/formats.md) and a self-contained HTML
-recording of the animation (viser's scene serializer; the page embeds the scene and opens offline).
-
-The dynamic part is the worker's result dict (DynamicPlan.to_json_dict()), which crossed the process
-boundary as plain data.
-"""
+recording of the animation (viser's scene serializer; the page embeds the scene and opens offline)."""
 
 from __future__ import annotations
 
@@ -11,16 +7,14 @@ import json
 
 import numpy as np
 
+from planner_core.dynamic.result import DynamicPlan
 from planner_core.kinematic import KinematicPlan
 from planner_core.plan_io import plan_to_dict
 
 
-def plan_json(plan: KinematicPlan, dynamic: dict | None = None) -> bytes:
-    """The plan document of `plan` (with the dynamic result `dynamic`, if any) as indented JSON."""
-    document = plan_to_dict(plan)
-    if dynamic is not None:
-        document["dynamic"] = dynamic
-    return json.dumps(document, indent=1).encode("utf-8")
+def plan_json(plan: KinematicPlan, dynamic: DynamicPlan | None = None) -> bytes:
+    """The plan document of `plan` (with the dynamic result, if any) as indented JSON."""
+    return json.dumps(plan_to_dict(plan, dynamic), indent=1).encode("utf-8")
 
 
 def record_html(server, duration: float, show_time, fps: float = 20.0) -> str:

@@ -1,16 +1,19 @@
 """The dynamic stage as a background job in a worker PROCESS (multiprocessing, spawn context).
 
-The GUI process sends the job a plain request (sequence TOML text, robot and environment references,
-options); the child loads them itself, plans the kinematic guide, and calls the dynamic function
-(`planner_core.dynamic:plan_dynamic` by default) with a progress callback and a multiprocessing
-Event as `cancel`. Messages come back through a multiprocessing Queue as tuples:
+The GUI process sends the job the plan document it holds (planner_core.plan_io.plan_to_dict of the
+session's kinematic plan, robot and environment references made absolute), the model search path
+and the options. The child loads the scene, the robot and the kinematic plan from that document
+(planner_core.inputs.load_plan: no re-planning) and calls the dynamic function
+(`planner_core.dynamic:plan_dynamic` by default), which returns a DynamicPlan, with a progress
+callback and a multiprocessing Event as `cancel`. Messages come back through a multiprocessing Queue:
 
-    ("stage", text) | ("progress", iteration, cost, gap) | ("done", result_dict) | ("error", text)
+    ("stage", text) | ("progress", iteration, cost, gap) | ("done", DynamicPlan.to_json_dict()) | ("error", text)
 
-A poll thread in the GUI process turns them into callbacks. Cancel sets the event (the solver stops
-after its current iteration); a process still alive after `CANCEL_GRACE_S` is terminated, then
-killed, so a cancel always completes within a second (0.85 s at most). A child that dies without a
-message is reported as crashed with its exit code; the server keeps running.
+and the poll thread in the GUI process turns the result back into a DynamicPlan (JobState.result).
+Cancel sets the event (the solver stops after its current iteration); a process still alive after
+`CANCEL_GRACE_S` is terminated, then killed, so a cancel always completes within a second (0.85 s at
+most). A child that dies without a message (a crash, `kill -9`) is reported with its exit code or
+signal; the server keeps running.
 """
 
 from __future__ import annotations
@@ -19,118 +22,116 @@ import importlib
 import multiprocessing as mp
 import os
 import queue
-import tempfile
+import signal
 import threading
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
-import numpy as np
+from planner_core.dynamic.result import DynamicPlan
+from planner_core.kinematic import KinematicPlan
+from planner_core.plan_io import plan_to_dict
+from planner_core.sequence import MotionSequence
 
 DEFAULT_TARGET = "planner_core.dynamic:plan_dynamic"
 CANCEL_GRACE_S = 0.4
 POLL_S = 0.05
 
 
+class JobStatus(StrEnum):
+    IDLE = "idle"
+    STARTING = "starting"
+    RUNNING = "running"
+    DONE = "done"
+    CANCELLED = "cancelled"
+    FAILED = "failed"
+
+
+ACTIVE = (JobStatus.STARTING, JobStatus.RUNNING)
+ENDED = (JobStatus.DONE, JobStatus.CANCELLED, JobStatus.FAILED)
+
+
 @dataclass(frozen=True)
 class JobRequest:
-    """Everything the child needs, as plain picklable data."""
+    """Everything the child needs, as plain picklable data: `plan` the plan document, `where` names it
+    in errors, `robot_path` the model search path, `options` DynamicOptions.to_dict() (None: the
+    robot's defaults)."""
 
-    sequence_toml: str
-    folder: str = ""                # informational: the folder the sequence came from (references are absolute)
-    robot_path: Any = None
-    options: dict | None = None     # DynamicOptions.to_dict() form
-    kinematic: bool = True          # plan the kinematic guide in the child (False: pass None)
+    plan: dict
+    where: str = "workbench plan"
+    robot_path: str | None = None
+    options: dict | None = None
+
+    @classmethod
+    def for_plan(cls, plan: KinematicPlan, where: str | Path | None = None, robot_path: str | None = None,
+                 options: dict | None = None) -> "JobRequest":
+        """The request for `plan`, its sequence's file references made absolute (the child resolves
+        them wherever it runs)."""
+        document = plan_to_dict(replace(plan, sequence=absolute_references(plan.sequence)))
+        return cls(document, str(where or cls.where), robot_path, options)
+
+
+def absolute_references(sequence: MotionSequence) -> MotionSequence:
+    """Robot/environment paths made absolute (names stay names)."""
+    def fix(reference: str) -> str:
+        if reference.endswith(".toml") or "/" in reference:
+            return str(Path(reference).resolve())
+        return reference
+
+    return replace(sequence, robot=fix(sequence.robot), environment=fix(sequence.environment))
 
 
 def resolve_target(target: str) -> Callable:
+    """The function `module:name` names."""
     module, _, name = target.partition(":")
     return getattr(importlib.import_module(module), name)
-
-
-def _array(value) -> list:
-    return np.asarray(value, dtype=float).tolist()
-
-
-def result_to_dict(result) -> dict:
-    """A DynamicPlan (or anything with its fields) → the plan JSON's "dynamic" part."""
-    if isinstance(result, dict):
-        return result
-    if hasattr(result, "to_json_dict"):
-        return result.to_json_dict()
-    if hasattr(result, "to_dict"):
-        return result.to_dict()
-    out: dict[str, Any] = {}
-    for key in ("t", "q", "v", "tau"):
-        if hasattr(result, key):
-            out[key] = _array(getattr(result, key))
-    forces = getattr(result, "forces", None)
-    if forces is not None:
-        out["forces"] = {frame: _array(values) for frame, values in dict(forces).items()}
-    contacts = getattr(result, "contacts", None)
-    if contacts is not None:
-        out["contacts"] = [c if isinstance(c, dict) else dict(vars(c)) for c in contacts]
-    report = getattr(result, "report", None)
-    if report is not None:
-        out["report"] = report if isinstance(report, dict) else {k: v for k, v in vars(report).items() if not k.startswith("_")}
-    for key in ("status", "history"):
-        if hasattr(result, key):
-            value = getattr(result, key)
-            out[key] = value if isinstance(value, str) else [list(map(float, h)) for h in value]
-    return out
 
 
 def _child(target: str, request: JobRequest, messages, cancel) -> None:
     """Entry point of the worker process (top level: spawn must import it)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
-        messages.put(("stage", "loading robot and scene"))
-        from planner_core.robot import load_robot
-        from planner_core.scene import load_scene
-        from planner_core.sequence import parse_sequence
+        messages.put(("stage", "loading robot, scene and kinematic plan"))
+        from planner_core.dynamic.options import DynamicOptions
+        from planner_core.inputs import load_plan
 
-        with tempfile.NamedTemporaryFile("w", suffix=".seq.toml", delete=False) as stream:
-            stream.write(request.sequence_toml)
-            path = Path(stream.name)
-        try:
-            sequence = parse_sequence(path)
-        finally:
-            path.unlink(missing_ok=True)
-        scene = load_scene(sequence.environment)
-        robot = load_robot(sequence.robot, search_path=request.robot_path)
-        kin_plan = None
-        if request.kinematic:
-            messages.put(("stage", "kinematic guide"))
-            from planner_core.kinematic import plan_kinematic
-
-            kin_plan = plan_kinematic(scene, robot, sequence)
-        options = None
-        if request.options is not None:
-            from planner_core.dynamic.options import DynamicOptions
-
-            options = DynamicOptions.from_dict(request.options)
+        loaded = load_plan(request.plan, request.where, request.robot_path)
+        options = None if request.options is None else DynamicOptions.from_dict(request.options)
         function = resolve_target(target)
         messages.put(("stage", "dynamic solve"))
 
         def progress(iteration, cost, gap=float("nan")):
             messages.put(("progress", int(iteration), float(cost), float(gap)))
 
-        result = function(kin_plan, robot, scene, options, progress, cancel)
-        messages.put(("done", result_to_dict(result)))
+        result = function(loaded.plan, loaded.inputs.robot, loaded.inputs.scene, options, progress, cancel)
+        messages.put(("done", result.to_json_dict()))
     except BaseException as error:  # everything goes back to the GUI, nothing is swallowed
         messages.put(("error", f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=6)}"))
 
 
+def exit_description(code: int | None) -> str:
+    """How a process ended, from its exit code (negative: the signal that killed it)."""
+    if code is not None and code < 0:
+        try:
+            return f"was killed by signal {-code} ({signal.Signals(-code).name})"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with code {code}"
+
+
 @dataclass
 class JobState:
-    status: str = "idle"           # idle | starting | running | done | cancelled | failed
+    """What the GUI knows of a job; `result` once it is DONE, `error` (first line first) when FAILED."""
+
+    status: JobStatus = JobStatus.IDLE
     stage: str = ""
     iteration: int = 0
     cost: float = float("nan")
     history: list = field(default_factory=list)   # (iteration, cost, gap)
-    result: dict | None = None
+    result: DynamicPlan | None = None
     error: str | None = None
     started_at: float = 0.0
     ended_at: float = 0.0
@@ -158,10 +159,10 @@ class DynamicJob:
 
     @property
     def running(self) -> bool:
-        return not self._finished.is_set() and self.state.status in ("starting", "running")
+        return not self._finished.is_set() and self.state.status in ACTIVE
 
     def start(self) -> None:
-        self.state.status, self.state.started_at = "starting", time.perf_counter()
+        self.state.status, self.state.started_at = JobStatus.STARTING, time.perf_counter()
         self._process.start()
         self._poller.start()
         self._notify()
@@ -178,7 +179,7 @@ class DynamicJob:
                     break
                 stop()           # SIGTERM first; SIGKILL if the interpreter's teardown still hangs
                 self._process.join(wait_s)
-        self._finish("cancelled", None)
+        self._finish(JobStatus.CANCELLED, None)
 
     def wait(self, timeout: float | None = None) -> JobState:
         self._finished.wait(timeout)
@@ -191,13 +192,13 @@ class DynamicJob:
             except Exception:
                 traceback.print_exc()
 
-    def _finish(self, status: str, error: str | None) -> None:
+    def _finish(self, status: JobStatus, error: str | None) -> None:
         with self._finish_lock:
-            if self._finished.is_set() or self.state.status in ("done", "cancelled", "failed"):
+            if self._finished.is_set() or self.state.status in ENDED:
                 return
             self._finish_locked(status, error)
 
-    def _finish_locked(self, status: str, error: str | None) -> None:
+    def _finish_locked(self, status: JobStatus, error: str | None) -> None:
         self.state.status, self.state.ended_at = status, time.perf_counter()
         if error is not None:
             self.state.error = error
@@ -207,20 +208,28 @@ class DynamicJob:
     def _handle(self, message) -> None:
         kind = message[0]
         if kind == "stage":
-            self.state.stage, self.state.status = message[1], "running"
+            self.state.stage, self.state.status = message[1], JobStatus.RUNNING
         elif kind == "progress":
             _, iteration, cost, gap = message
             self.state.iteration, self.state.cost = iteration, cost
             self.state.history.append((iteration, cost, gap))
         elif kind == "done":
-            self.state.result = message[1]
-            status = "cancelled" if self._cancel.is_set() or message[1].get("status") == "cancelled" else "done"
-            self._finish(status, None)
+            self._finish_with(message[1])
             return
         elif kind == "error":
-            self._finish("cancelled" if self._cancel.is_set() else "failed", message[1])
+            self._finish(JobStatus.CANCELLED if self._cancel.is_set() else JobStatus.FAILED, message[1])
             return
         self._notify()
+
+    def _finish_with(self, document: dict) -> None:
+        """The child's result (DynamicPlan.to_json_dict()) back as a DynamicPlan."""
+        try:
+            self.state.result = DynamicPlan.from_json_dict(document)
+        except (KeyError, TypeError, ValueError) as error:
+            self._finish(JobStatus.FAILED, f"the dynamic worker's result is malformed: {type(error).__name__}: {error}")
+            return
+        cancelled = self._cancel.is_set() or self.state.result.status == "cancelled"
+        self._finish(JobStatus.CANCELLED if cancelled else JobStatus.DONE, None)
 
     def _poll(self) -> None:
         while not self._finished.is_set():
@@ -230,14 +239,14 @@ class DynamicJob:
                 with self._process_lock:
                     alive = self._process.is_alive()
                 if not alive and self._messages.empty():
-                    code = self._process.exitcode
                     if self._cancel.is_set():
-                        self._finish("cancelled", None)
+                        self._finish(JobStatus.CANCELLED, None)
                     else:
-                        self._finish("failed", f"the dynamic worker process exited with code {code} without a result")
+                        self._finish(JobStatus.FAILED, f"the dynamic worker process {exit_description(self._process.exitcode)} "
+                                                       "without a result")
                 continue
             except (EOFError, OSError):
-                self._finish("failed", "the dynamic worker's queue closed")
+                self._finish(JobStatus.FAILED, "the dynamic worker's queue closed")
                 continue
             self._handle(message)
         with self._process_lock:

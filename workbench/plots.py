@@ -1,10 +1,14 @@
-"""uPlot panels of the dynamic result: torques against their limits, contact forces with the friction
-margin, and cost per iteration. Only reads the result dict (the plan JSON's "dynamic" part)."""
+"""uPlot panels of the dynamic result (a DynamicPlan): torques against their limits, contact forces
+with the friction margin, and cost per iteration."""
 
 from __future__ import annotations
 
+from typing import Mapping, Sequence
+
 import numpy as np
 import viser
+
+from planner_core.dynamic.result import ContactSpan, DynamicPlan
 
 from .colors import FRAME_COLORS
 
@@ -13,26 +17,27 @@ def _css(rgb) -> str:
     return f"rgb({rgb[0]}, {rgb[1]}, {rgb[2]})"
 
 
-def torque_series(result: dict, torque_limit: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(t, max_i |tau_i| / limit_i, 1.0): the worst joint's torque as a fraction of its limit."""
-    tau = np.asarray(result.get("tau", []), dtype=float)
-    t = np.asarray(result.get("t", []), dtype=float)[: len(tau)]
+def torque_series(t: np.ndarray, tau: np.ndarray, torque_limit: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(t, max_i |tau_i| / limit_i, 1.0): the worst joint's torque as a fraction of its limit, at the
+    knot times t (s)."""
+    tau = np.asarray(tau, dtype=float)
+    t = np.asarray(t, dtype=float)[: len(tau)]
     if tau.size == 0:
         return np.zeros(2), np.zeros(2), np.ones(2)
     ratio = np.max(np.abs(tau) / np.maximum(np.asarray(torque_limit, dtype=float)[None, : tau.shape[1]], 1e-9), axis=1)
     return t, ratio, np.ones_like(t)
 
 
-def force_series(result: dict) -> tuple[list[str], tuple[np.ndarray, ...]]:
-    """Per contact frame: normal force f·n (N) and friction margin μ f·n − ||f − (f·n) n|| (N).
+def force_series(t: np.ndarray, forces: Mapping[str, np.ndarray],
+                 spans: Sequence[ContactSpan]) -> tuple[list[str], tuple[np.ndarray, ...]]:
+    """Per contact frame: normal force f·n (N) and friction margin μ f·n − ||f − (f·n) n|| (N), at the
+    knot times t (s).
 
-    n and μ come from the result's contact spans (the touched surface: vertical for the feet,
-    horizontal for a hand on a jamb); outside its spans a frame carries no force and both are 0.
-    Forces are the world-axes force part of each contact wrench.
+    n and μ come from the contact spans (the touched surface: vertical for the feet, horizontal for a
+    hand on a jamb); outside its spans a frame carries no force and both are 0. Forces are the
+    world-axes force part of each contact wrench (DynamicPlan.forces).
     """
-    forces = result.get("forces", {}) or {}
-    spans = result.get("contacts", []) or []
-    t = np.asarray(result.get("t", []), dtype=float)
+    t = np.asarray(t, dtype=float)
     labels, columns = [], []
     for frame, values in forces.items():
         f = np.asarray(values, dtype=float)
@@ -41,14 +46,14 @@ def force_series(result: dict) -> tuple[list[str], tuple[np.ndarray, ...]]:
         n = min(len(t), len(f))
         t, f = t[:n], f[:n, :3]
         normal_force, margin = np.zeros(n), np.zeros(n)
-        for span in (s for s in spans if s.get("frame") == frame):
-            inside = (t >= span["t0"] - 1e-9) & (t <= span["t1"] + 1e-9)
-            axis = np.asarray(span.get("normal", (0.0, 0.0, 1.0)), dtype=float)
+        for span in (s for s in spans if s.frame == frame):
+            inside = (t >= span.t0 - 1e-9) & (t <= span.t1 + 1e-9)
+            axis = np.asarray(span.normal, dtype=float)
             axis = axis / np.linalg.norm(axis)
             along = f[inside] @ axis
             tangential = np.linalg.norm(f[inside] - along[:, None] * axis, axis=1)
             normal_force[inside] = along
-            margin[inside] = float(span.get("mu", 0.0)) * along - tangential
+            margin[inside] = span.mu * along - tangential
         labels += [f"{frame} normal (N)", f"{frame} friction margin (N)"]
         columns += [normal_force, margin]
     if not columns:
@@ -89,9 +94,9 @@ class Plots:
     def show_cost(self, history) -> None:
         self.cost.data = cost_series(history)
 
-    def show_result(self, result: dict, torque_limit: np.ndarray) -> None:
-        self.torques.data = torque_series(result, torque_limit)
-        labels, data = force_series(result)
+    def show_result(self, plan: DynamicPlan, torque_limit: np.ndarray) -> None:
+        self.torques.data = torque_series(plan.t, plan.tau, torque_limit)
+        labels, data = force_series(plan.t, plan.forces, plan.contacts)
         if labels:
             series = [{"label": "t (s)"}]
             for label in labels:
@@ -101,6 +106,3 @@ class Plots:
                                **({"dash": [5, 3]} if dashed else {})})
             self.forces.series = tuple(series)
             self.forces.data = data
-        history = result.get("history")
-        if history:
-            self.show_cost(history)

@@ -21,11 +21,12 @@ import numpy as np
 
 from planner_core.errors import InfeasibleError, PlannerError, SpecError
 from planner_core.frames import FRAMES
+from planner_core.inputs import Inputs, load_inputs
 from planner_core.iris import IrisOptions, Region, grow_region
 from planner_core.kinematic import KinematicPlan, KinematicPlanner
-from planner_core.robot import Robot, load_robot
+from planner_core.robot import Robot
 from planner_core.robot.model_files import robots_dir
-from planner_core.scene import Scene, environments_dir, load_scene
+from planner_core.scene import Scene, environments_dir
 from planner_core.sequence import MotionSequence, Segment, parse_sequence
 
 DEFAULT_SEQUENCE = "g1_knee_knocker"
@@ -116,12 +117,11 @@ def describe_timings(plan: KinematicPlan) -> str:
 class Session:
     """Current scene, robot, sequence and plan, shared by every connected tab."""
 
-    def __init__(self, sequence: MotionSequence, scene: Scene, robot: Robot, robot_path=None,
-                 debounce_s: float = DEBOUNCE_S):
-        self.scene, self.robot, self.robot_path = scene, robot, robot_path
-        self.sequence = sequence
-        self.path: Path | None = sequence.path
-        self.planner = KinematicPlanner(scene, robot)
+    def __init__(self, inputs: Inputs, robot_path=None, debounce_s: float = DEBOUNCE_S):
+        self.inputs, self.robot_path = inputs, robot_path
+        self.sequence = inputs.sequence
+        self.path: Path | None = inputs.sequence.path
+        self.planner = KinematicPlanner(inputs.scene, inputs.robot)
         self.generation = 0
         self.result: PlanResult | None = None
         self.seed_previews: dict[int, SeedPreview] = {}
@@ -156,9 +156,7 @@ class Session:
                 seq = replace(seq, robot=robot or seq.robot, environment=env or seq.environment)
         else:
             seq = standing_sequence(robot or "g1", env or "knee_knocker")
-        scene = load_scene(seq.environment)
-        loaded = load_robot(seq.robot, search_path=robot_path)
-        return cls(seq, scene, loaded, robot_path=robot_path, **kwargs)
+        return cls(load_inputs(seq, robot_path), robot_path=robot_path, **kwargs)
 
     def close(self) -> None:
         with self._wake:
@@ -176,18 +174,22 @@ class Session:
             self._wake.notify_all()
             return self.generation
 
-    def load_inputs(self, sequence: MotionSequence) -> None:
+    @property
+    def scene(self) -> Scene:
+        return self.inputs.scene
+
+    @property
+    def robot(self) -> Robot:
+        return self.inputs.robot
+
+    def switch_inputs(self, sequence: MotionSequence) -> None:
         """Switch to a sequence whose robot or environment may differ (reloads what changed)."""
-        scene, robot = self.scene, self.robot
-        if sequence.environment != self.sequence.environment or scene is None:
-            scene = load_scene(sequence.environment)
-        if sequence.robot != self.sequence.robot:
-            robot = load_robot(sequence.robot, search_path=self.robot_path)
+        inputs = load_inputs(sequence, self.robot_path, reuse=replace(self.inputs, sequence=self.sequence))
         with self._lock:
-            changed = scene is not self.scene or robot is not self.robot
-            self.scene, self.robot = scene, robot
+            changed = inputs.scene is not self.scene or inputs.robot is not self.robot
+            self.inputs = inputs
             if changed:
-                self.planner = KinematicPlanner(scene, robot)
+                self.planner = KinematicPlanner(inputs.scene, inputs.robot)
                 self._seed_cache.clear()
             self.path = sequence.path
         if changed:
