@@ -284,7 +284,7 @@ def load_sequence(path: str | Path, scene: Scene, robot) -> MotionSequence:
 
 
 def check_sequence(sequence: MotionSequence, scene: Scene, robot) -> None:
-    """SpecError unless every target and seed of `sequence` is valid in `scene` for `robot`."""
+    """Check a parsed sequence against its scene and robot: targets, contacts and seeds (SpecError)."""
     plan_targets(sequence, scene, robot)
     for i, seed in enumerate(sequence.seeds):
         check_seed(scene, seed.point, where=sequence.path or "sequence", field=f"seeds[{i}].point")

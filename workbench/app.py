@@ -45,7 +45,7 @@ class Workbench:
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
-        self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
+        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
         self.dynamic: DynamicPlan | None = None
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
@@ -215,8 +215,8 @@ class Workbench:
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
-            options = DynamicOptions.for_robot(self.session.robot, threads=1)
-            self.iteration_budget = options.max_iterations
+            options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
+            self.iteration_budget = options.solver.max_iterations
             request = JobRequest.for_plan(result.plan, where=self.session.path, robot_path=self.session.robot_path,
                                           options=options.to_dict())
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
