@@ -1,6 +1,8 @@
-"""Real-browser test: Debian chromium driven by Playwright opens the workbench, waits for the robot to
-render, edits a target in the GUI, waits for the new plan's status, starts and cancels a dynamic job
-(test double tests/dynamic_standin.py:slow_plan in a real worker process), and saves a screenshot.
+"""Real-browser test: Debian chromium driven by Playwright opens the workbench at the URL with its
+token (as `mcplan serve` prints it), waits for the robot to render, edits a target in the GUI, waits
+for the new plan's status, starts and cancels a dynamic job (test double
+tests/dynamic_standin.py:slow_plan in a real worker process), and saves a screenshot. A page of
+another origin in the same browser cannot open the workbench's websocket, token or not.
 """
 
 from __future__ import annotations
@@ -38,18 +40,18 @@ def served():
     import viser
 
     from workbench.app import build_app
+    from workbench.security import new_token, start_server
     from workbench.session import Session, packaged_sequences
 
     session = Session.open(str(packaged_sequences()["g1_knee_knocker"]))
-    port = free_port()
-    server = viser.ViserServer(host="127.0.0.1", port=port)
-    wb = build_app(server, session, dynamic_target="dynamic_standin:slow_plan")
+    running = start_server("127.0.0.1", free_port(), new_token())
+    wb = build_app(running.server, session, dynamic_target="dynamic_standin:slow_plan")
     session.wait_for(0, 30.0)
     try:
-        yield wb, port, playwright
+        yield wb, running, playwright
     finally:
         wb.close()
-        server.stop()
+        running.server.stop()
 
 
 def wait_until(predicate, timeout: float, what: str):
@@ -63,12 +65,12 @@ def wait_until(predicate, timeout: float, what: str):
 
 
 def test_browser_session(served, tmp_path):
-    wb, port, playwright = served
+    wb, running, playwright = served
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         try:
             page = browser.new_page(viewport={"width": 1100, "height": 700})
-            page.goto(f"http://127.0.0.1:{port}/")
+            page.goto(running.url)
             page.wait_for_selector("canvas", timeout=30_000)
             page.get_by_text("plan ok").first.wait_for(timeout=30_000)
             wait_until(lambda: len(wb.server.get_clients()) >= 1, 10.0, "the browser to connect")
@@ -103,3 +105,64 @@ def test_browser_session(served, tmp_path):
             page.get_by_text("dynamic job cancelled").first.wait_for(timeout=10_000)
         finally:
             browser.close()
+
+
+#: A page of another origin that tries the workbench's websocket, with and without its token.
+FOREIGN_PAGE = """<!doctype html><script>
+window.outcomes = [];
+for (const url of %s) {
+  const ws = new WebSocket(url, ["viser-v%s"]);
+  ws.onopen = () => window.outcomes.push("open " + url);
+  ws.onclose = () => window.outcomes.push("closed " + url);
+}
+</script>"""
+
+
+def serve_page(body: bytes):
+    """A second local web server (another port of 127.0.0.1) serving one page."""
+    import http.server
+    import threading
+
+    class Page(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Page)
+    threading.Thread(target=server.serve_forever, name="foreign-page", daemon=True).start()
+    return server
+
+
+def test_pages_of_other_origins_cannot_connect(served):
+    """The foreign page comes from another local web server (another port of 127.0.0.1): chromium
+    itself blocks public pages from local addresses (Local Network Access), but not this one, and it
+    even sends the token cookie along (cookies do not separate ports), so only the server's Origin
+    check refuses it."""
+    wb, running, playwright = served
+    import viser
+
+    port = running.server.get_port()
+    urls = [f"ws://127.0.0.1:{port}/", f"ws://127.0.0.1:{port}/?token={running.gatekeeper.token}"]
+    foreign = serve_page((FOREIGN_PAGE % (urls, viser.__version__)).encode())
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        try:
+            page = browser.new_context().new_page()
+            response = page.goto(f"http://127.0.0.1:{port}/")              # without the token: refused
+            assert response.status == 403 and "token" in page.content()
+            assert page.goto(running.url).status == 200                   # sets the token cookie
+            clients = len(wb.server.get_clients())
+            page.goto(f"http://127.0.0.1:{foreign.server_address[1]}/")
+            wait_until(lambda: len(page.evaluate("window.outcomes")) == len(urls), 15.0, "both sockets to close")
+            outcomes = page.evaluate("window.outcomes")
+            assert sorted(outcomes) == sorted(f"closed {url}" for url in urls), outcomes
+            assert len(wb.server.get_clients()) <= clients
+        finally:
+            browser.close()
+            foreign.shutdown()

@@ -26,6 +26,7 @@ from .files import Workspace
 from .guard import guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
 from .cli import DEFAULT_HOST, DEFAULT_PORT
+from .lifetime import serve_until_stopped
 from .security import new_token, start_server
 from .plots import Plots
 from planner_core.ik import FrameFollower, guide_configuration
@@ -342,11 +343,4 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
     workbench = build_app(server, session, dynamic_target, workspace)
     print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
           f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
+    serve_until_stopped(workbench, server)

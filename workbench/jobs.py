@@ -29,6 +29,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .lifetime import exit_with_parent
+
 DEFAULT_TARGET = "planner_core.dynamic:plan_dynamic"
 CANCEL_GRACE_S = 0.4
 POLL_S = 0.05
@@ -92,6 +94,7 @@ def result_to_dict(result) -> dict:
 
 def _child(target: str, request: JobRequest, messages, cancel) -> None:
     """Entry point of the worker process (top level: spawn must import it)."""
+    exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         messages.put(("stage", "loading robot and scene"))
