@@ -59,3 +59,40 @@ def test_children_end_with_the_server(stop):
     finally:
         if process.poll() is None:
             process.kill()
+
+
+@pytest.mark.slow
+def test_mcplan_serve_prints_a_url_that_opens(tmp_path):
+    """The README's flow: `mcplan serve` prints one URL; it opens (the token is in it), the bare
+    address does not, and SIGTERM ends the server with status 0."""
+    import http.client
+    import re
+    from urllib.parse import urlsplit
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    process = subprocess.Popen([sys.executable, "-m", "workbench.cli", "serve", "--port", "0", "--workdir", str(tmp_path)],
+                               cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        lines = []
+        for line in process.stdout:
+            lines.append(line)
+            if "mcplan workbench on" in line:
+                break
+        urls = re.findall(r"http://\S+", "".join(lines))
+        assert len(urls) == 1, lines                      # viser's own token-less banner is not printed
+        url = urlsplit(urls[0])
+        assert url.query.startswith("token=") and str(tmp_path) in lines[-1]
+
+        def status(path: str) -> int:
+            connection = http.client.HTTPConnection(url.hostname, url.port, timeout=10)
+            connection.request("GET", path)
+            code = connection.getresponse().status
+            connection.close()
+            return code
+
+        assert status(f"/?{url.query}") == 200 and status("/") == 403
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=30) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
