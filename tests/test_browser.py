@@ -7,7 +7,6 @@ another origin in the same browser cannot open the workbench's websocket, token 
 
 from __future__ import annotations
 
-import shutil
 import os
 import socket
 import time
@@ -37,7 +36,6 @@ def served():
     if not Path(CHROMIUM).exists():
         pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
-    import viser
 
     from workbench.app import build_app
     from workbench.security import new_token, start_server
@@ -74,7 +72,6 @@ def test_browser_session(served, tmp_path):
             page.wait_for_selector("canvas", timeout=30_000)
             page.get_by_text("plan ok").first.wait_for(timeout=30_000)
             wait_until(lambda: len(wb.server.get_clients()) >= 1, 10.0, "the browser to connect")
-            t0 = time.perf_counter()
             page.wait_for_timeout(3000)   # software WebGL: let the robot meshes arrive and render
 
             # edit the torso's first target: the x field of "Target (m)" in the expanded "Frame T" folder
@@ -97,7 +94,6 @@ def test_browser_session(served, tmp_path):
             page.get_by_role("button", name="Run dynamics").click()
             page.get_by_text("dynamic job: iteration").first.wait_for(timeout=60_000)
             assert wb.job is not None and wb.job.running
-            clicked = time.perf_counter()
             page.get_by_role("button", name="Cancel", exact=True).click()
             wait_until(lambda: wb.job.state.status == "cancelled", 5.0, f"cancel ({wb.job_status.content})")
             # from the click reaching the server to the job's end: within 1 s

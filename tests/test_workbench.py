@@ -20,7 +20,7 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.sequence import parse_sequence  # noqa: E402
-from workbench import seqfile  # noqa: E402
+from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
 from workbench.files import Workspace  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
@@ -73,7 +73,7 @@ def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
     path.write_text("robot = 'g1'\n")
     sequence = parse_sequence(KNEE_KNOCKER)
 
-    def broken_replace(src, dst):
+    def broken_replace(*_):
         raise OSError("disk full")
 
     monkeypatch.setattr(seqfile.os, "replace", broken_replace)
@@ -226,7 +226,7 @@ def test_saves_outside_the_work_folder_are_refused_with_a_status(workbench, name
     wb, files = workbench, workbench.editor.files
     files.path.value = name
     press(files.save_button)
-    assert is_error(wb) and "save:" in wb.status_text
+    assert is_error(wb) and "on_save:" in wb.status_text
     assert not (files.workspace.workdir.parent / "x.toml").exists() and not Path("/tmp/mcplan_outside.seq.toml").exists()
 
 
@@ -310,7 +310,7 @@ def test_export_of_an_infeasible_plan_says_why(workbench, monkeypatch):
     monkeypatch.setattr(wb.session, "result", replace(wb.session.result, plan=None))
     wb.set_status("ready")
     press(wb.json_button)
-    assert is_error(wb) and "download json:" in wb.status_text and "no plan to export" in wb.status_text
+    assert is_error(wb) and "on_download_json:" in wb.status_text and "no plan to export" in wb.status_text
 
 
 def test_plan_json_download(workbench):
@@ -325,12 +325,18 @@ def test_plan_json_download(workbench):
     assert tomllib.loads(seqfile.sequence_to_toml(wb.session.sequence))["segments"] == data["sequence"]["segments"]
 
 
+def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monkeypatch):
+    """The workbench's own guarded callbacks (not only the editor's) show their errors."""
+    def full_disk(*_):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(app.export, "plan_json", full_disk)
+    press(workbench.json_button)
+    assert "on_download_json" in workbench.status_text and "no space left" in workbench.status_text
+
+
 # ----------------------------------------------------------------------------------------------
 # Dynamic job (spawned worker process, test doubles)
-
-
-def request_for(wb, kinematic=False) -> JobRequest:
-    return JobRequest(sequence_toml=seqfile.sequence_to_toml(wb.session.sequence), kinematic=kinematic)
 
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):

@@ -17,23 +17,21 @@ import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
-from planner_core.sequence import FRAMES, MotionSequence
+from planner_core.sequence import MotionSequence
+
+from planner_core.ik import FrameFollower, guide_configuration
 
 from . import export
 from .editor import Editor
 from .files import Workspace
 from .guard import guarded
 from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
-from .cli import DEFAULT_HOST, DEFAULT_PORT
-from .lifetime import serve_until_stopped
-from .security import new_token, start_server
 from .plots import Plots
-from planner_core.ik import FrameFollower, guide_configuration
-
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
-from .session import PlanResult, Session, packaged_sequences
+from .session import PlanResult, Session
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
@@ -60,10 +58,8 @@ class Workbench:
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
-        self.job_state: JobState | None = None
-        self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
+        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
         self.dynamic: dict | None = None
-        self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -87,7 +83,7 @@ class Workbench:
             self.play_button.on_click(lambda _: self.on_play())
             self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
             self.source.on_update(lambda _: self.on_time())
-            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none"] + [f for f in FRAMES if f != "T"], initial_value="none")
+            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none", *REACH_FRAMES], initial_value="none")
             self.reach_dropdown.on_update(lambda _: self.on_reach())
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}
@@ -229,15 +225,14 @@ class Workbench:
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
-            options = DynamicOptions.for_robot(self.session.robot, threads=1)
-            self.iteration_budget = options.max_iterations
+            options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
+            self.iteration_budget = options.solver.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
                 folder=str(self.session.path.parent) if self.session.path else "",
                 robot_path=self.session.robot_path,
                 options=options.to_dict(),
             )
-            self.dynamic_generation = self.session.generation
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -256,7 +251,6 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        self.job_state = state
         if state.status in ("starting", "running"):
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
@@ -324,23 +318,3 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
     return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
-
-
-def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
-          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
-          dynamic_target: str = DEFAULT_TARGET, workdir: str | None = None, token: bool = True) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default);
-    only pages of its own origin holding the printed URL's token connect (workbench.security; none
-    needed with `token=False`). Files open and save in `workdir` (default: the current directory)."""
-    if sequence is None and env is not None and robot is None:
-        matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
-        sequence = matching[0] if matching else None
-    workspace = Workspace.at(workdir)
-    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    running = start_server(host, port, new_token() if token else None)
-    server = running.server
-    workbench = build_app(server, session, dynamic_target, workspace)
-    print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
-          f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    serve_until_stopped(workbench, server)

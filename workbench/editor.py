@@ -3,26 +3,27 @@ Files tab is workbench.files_panel.
 
 Every callback only builds an edited copy of the frozen MotionSequence (workbench.seqfile) and hands
 it to the session, which re-plans in its worker. Callbacks never raise into viser's thread pool:
-`guarded` (workbench.guard) shows the error in the status line. When the editor writes handle values
-itself (syncing the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
+`guarded` shows the error in the status line. When the editor writes handle values itself (syncing
+the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates. The editor
+knows the workbench only through `EditorHost`.
 """
 
 from __future__ import annotations
 
 import threading
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
+import viser
 
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES
+from planner_core.frames import FOOT_OF, FRAMES
+from planner_core.sequence import AUTO, MotionSequence
 
 from . import seqfile
 from .files import Workspace
 from .files_panel import FilesPanel
 from .guard import guarded
-
-if TYPE_CHECKING:
-    from .app import Workbench
+from .session import Session
 
 GIZMO_SCALE = 0.12
 
@@ -31,8 +32,22 @@ def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
 
 
+class EditorHost(Protocol):
+    """What the editor needs from the workbench that holds it."""
+
+    server: viser.ViserServer
+    session: Session
+    time: float   # the time slider's value (s)
+
+    def set_status(self, text: str, error: bool = False) -> None: ...
+
+    def switch_inputs(self, sequence: MotionSequence) -> None: ...
+
+
 class Editor:
-    def __init__(self, wb: "Workbench", tabs, workspace: Workspace):
+    """The Sequence, Seeds and Files tabs."""
+
+    def __init__(self, wb: EditorHost, tabs, workspace: Workspace):
         self.wb = wb
         self.server = wb.server
         self.syncing = 0
@@ -82,16 +97,16 @@ class Editor:
             self.delete_seed_button.on_click(lambda _: self.on_delete_seed())
             self.seed_status = gui.add_markdown("No extra seeds.")
         with tabs.add_tab("Files"):
-            self.files = FilesPanel(wb, self, workspace)
+            self.files = FilesPanel(wb, workspace, self.reset_selection)
         self.sync()
 
     # -- helpers ------------------------------------------------------------------------------
     @property
-    def session(self):
+    def session(self) -> Session:
         return self.wb.session
 
     def set_status(self, text: str, error: bool = False) -> None:
-        self.wb.set_status(text, error=error)
+        self.wb.set_status(text, error)
 
     def reset_selection(self) -> None:
         """Select the first segment and seed (a new sequence is coming)."""

@@ -49,7 +49,7 @@ class Workspace:
     @classmethod
     def at(cls, workdir: str | Path | None = None) -> "Workspace":
         """The work folder `workdir` (default: the current directory) and mcplan's packaged folders."""
-        from planner_core.robot import robots_dir
+        from planner_core.robot.model_files import robots_dir
         from planner_core.scene import environments_dir
 
         folder = Path(os.path.realpath(Path(workdir or os.getcwd()).expanduser()))

@@ -9,18 +9,27 @@ saved document is the one the sequence came from, edited (workbench.seqfile: com
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Callable, Protocol
 
-from planner_core.sequence import parse_sequence
+import viser
+
+from planner_core.sequence import MotionSequence, parse_sequence
 
 from . import seqfile
 from .files import SaveTarget, Workspace
 from .guard import guarded
-from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
+from .session import Session, packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
 
-if TYPE_CHECKING:
-    from .app import Workbench
-    from .editor import Editor
+
+class FilesHost(Protocol):
+    """What the Files tab needs from the workbench that holds it."""
+
+    server: viser.ViserServer
+    session: Session
+
+    def set_status(self, text: str, error: bool = False) -> None: ...
+
+    def switch_inputs(self, sequence: MotionSequence) -> None: ...
 
 
 def _reference_name(reference: str) -> str:
@@ -28,8 +37,10 @@ def _reference_name(reference: str) -> str:
 
 
 class FilesPanel:
-    def __init__(self, wb: "Workbench", editor: "Editor", workspace: Workspace):
-        self.wb, self.editor, self.workspace = wb, editor, workspace
+    """The Files tab; `reset_selection` is called before an opened sequence replaces the current one."""
+
+    def __init__(self, wb: FilesHost, workspace: Workspace, reset_selection: Callable[[], None]):
+        self.wb, self.workspace, self.reset_selection = wb, workspace, reset_selection
         self.syncing = 0
         self.pending: SaveTarget | None = None     # a save over a packaged file awaiting confirmation
         self.confirm_dialog = None
@@ -104,7 +115,7 @@ class FilesPanel:
         sequence = parse_sequence(path)
         self.workspace.check_reference(sequence.robot, str(path), "robot")
         self.workspace.check_reference(sequence.environment, str(path), "environment")
-        self.editor.reset_selection()
+        self.reset_selection()
         self._show_path(self.workspace.suggested_name(path))
         self.wb.switch_inputs(sequence)
         self.wb.set_status(f"opened {self.workspace.display(path)}")

@@ -1,40 +1,38 @@
-"""`guarded`: GUI callbacks never raise into viser's thread pool; their errors reach the status line.
+"""`guarded`: GUI callbacks never raise into viser's thread pool; their errors go to the status line.
 
-Every panel whose methods are decorated (Workbench, Editor, FilesPanel) has `syncing` (> 0 while it
-writes its own handles, whose update callbacks are then ignored) and `set_status(text, error)`.
+A guarded method's object provides `syncing` (non-zero while it writes GUI values itself: those
+updates are not user edits and are ignored) and `set_status(text, error)`.
 """
 
 from __future__ import annotations
 
 import functools
 import traceback
+from typing import Protocol
 
 from planner_core.errors import PlannerError
 
 
-def action_name(method) -> str:
-    """"on_download_json" → "download json": how the status names the action that failed."""
-    return method.__name__.removeprefix("on_").replace("_", " ")
+class StatusOwner(Protocol):
+    syncing: int
+
+    def set_status(self, text: str, error: bool = False) -> None: ...
 
 
 def guarded(method):
-    """Run a GUI callback; skip it while its panel syncs; show any exception in the status."""
+    """Run a GUI callback; ignore it while the owner syncs; show any exception in the status line."""
 
     @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
+    def wrapper(self: StatusOwner, *args, **kwargs):
         if self.syncing:
             return None
         try:
             return method(self, *args, **kwargs)
         except (PlannerError, ValueError, OSError) as error:
-            text = f"**{action_name(method)}:** {error}"
+            self.set_status(f"**{method.__name__}:** {error}", error=True)
         except Exception as error:  # a bug: show it, keep the server alive
             traceback.print_exc()
-            text = f"**internal error in {action_name(method)}:** {type(error).__name__}: {error}"
-        try:
-            self.set_status(text, error=True)
-        except Exception:           # the status itself failed: the terminal still shows it
-            traceback.print_exc()
+            self.set_status(f"**internal error in {method.__name__}:** {type(error).__name__}: {error}", error=True)
         return None
 
     return wrapper

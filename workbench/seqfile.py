@@ -22,10 +22,10 @@ from tomlkit.items import AoT, Whitespace
 
 from planner_core.errors import SpecError
 from planner_core.files import atomic_write_text
+from planner_core.frames import FOOT_OF
 from planner_core.geometry import frozen_array
-from planner_core.sequence import AUTO, FOOT_OF, FRAMES, MotionSequence, SeedSpec, Segment, sequence_from_table, sequence_to_table
+from planner_core.sequence import AUTO, MotionSequence, SeedSpec, Segment, sequence_from_table, sequence_to_table
 
-ROLES = ("fixed", "motion", "free")
 #: the top-level keys a MotionSequence owns; any other key of the original (name, description) is kept
 OWNED_KEYS = ("robot", "environment", "start", "segments", "seeds")
 #: m (or unit-vector components): the loader re-normalises approach normals, which moves them by ~1e-16

@@ -10,6 +10,23 @@ import numpy as np
 from ..bezier import evaluate
 from ..iris import Region
 from ..sequence import MotionSequence, PlannedSequence
+from .solvers import SolveStatus
+
+
+#: Where a seed came from: placed by the planner, the environment's [[seeds]], the sequence's.
+AUTO, SCENE, SEQUENCE = "auto", "scene", "sequence"
+ORIGINS = (AUTO, SCENE, SEQUENCE)
+
+
+@dataclass(frozen=True, eq=False)
+class PlacedSeed:
+    """A seed that got its own region: `point` (world m), `origin` (one of ORIGINS) and `region`,
+    its region's index (into the frame's list while planning, into KinematicPlan.regions after)."""
+
+    frame: str
+    point: np.ndarray
+    origin: str
+    region: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,9 +75,6 @@ class FrameTrajectory:
     def velocity(self, t) -> np.ndarray:
         return self.derivative(t, 1)
 
-    def acceleration(self, t) -> np.ndarray:
-        return self.derivative(t, 2)
-
 
 @dataclass(frozen=True, eq=False)
 class KinematicPlan:
@@ -71,7 +85,10 @@ class KinematicPlan:
     ("iris", "polygonal", "bezier", "total") and, of the OCP stages, the part spent inside the
     solver ("polygonal_solver", "bezier_solver"; the rest is building and canonicalising); a warm
     re-plan has polygonal 0 and no polygonal_solver. `solvers` says which solver produced each OCP
-    ("CLARABEL", or "SCS" when the fallback was needed; "kept (same layout)" for a reused OCP (7)).
+    ("CLARABEL", or "SCS" when the fallback was needed; solvers.KEPT for a reused OCP (7)). A plan
+    exists only when every OCP was solved: `status` is OPTIMAL.
+    `seeds` are the seeds that got their own region: the scene's, the sequence's and those the
+    planner placed automatically to connect a frame's legs.
     """
 
     robot: str
@@ -83,7 +100,8 @@ class KinematicPlan:
     trajectories: Mapping[str, FrameTrajectory]
     timings_s: Mapping[str, float]
     solvers: Mapping[str, str]
-    status: str = "optimal"
+    status: SolveStatus = SolveStatus.OPTIMAL
+    seeds: tuple[PlacedSeed, ...] = ()
 
     @property
     def duration(self) -> float:
