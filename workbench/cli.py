@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from planner_core.errors import PlannerError
 
@@ -60,31 +59,23 @@ def run_serve(args: argparse.Namespace) -> int:
 def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
           host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None,
           workdir: str | None = None, token: bool = True) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`
-    (127.0.0.1 by default); only pages of its own origin holding the printed URL's token connect
-    (workbench.security; none needed with `token=False`). Files open and save in `workdir`
-    (default: the current directory)."""
+    """Run the workbench until Ctrl-C or SIGTERM. `sequence` is a packaged name or a path; with only
+    robot/env a standing one-segment sequence is started (Session.open). Binds `host`; only pages of
+    its own origin holding the printed URL's token connect (workbench.security; no token needed with
+    `token=False`). Files open and save in `workdir` (default: the current directory)."""
     from .app import build_app
     from .files import Workspace
+    from .lifetime import serve_until_stopped
     from .security import new_token, start_server
     from .session import Session
 
     workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
-    server = running.server
-    workbench = build_app(server, session, workspace=workspace)
+    workbench = build_app(running.server, session, workspace=workspace)
     print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
           f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
+    serve_until_stopped(workbench, running.server)
 
 
 def run_plan(args: argparse.Namespace) -> int:
