@@ -1,12 +1,18 @@
 """Kinematic-stage benchmark: cold plan time per robot and warm re-plans, as JSON.
 
     python bench/kinematic.py [--robots g1 valkyrie ergocub talos] [--repeats 7]
+    python bench/kinematic.py --doors [--repeats 5]     # G1 on the generated doors (bench/doors.py)
 
 Cold: the median of 3 plans, each by a fresh KinematicPlanner on a freshly loaded scene (IRIS,
 building both OCPs, solving); reach polytopes come from their cache, as in any session after the
 first (the last cold plan's stage times are printed). Warm: the same planner after moving one target by
 5 cm (alternately ±), or after moving an extra IRIS seed by 5 cm; medians of `repeats` runs.
 Targets on the G1 knee-knocker: cold <= 1.0 s, warm <= 100 ms.
+
+--doors: the G1 crossing of every door of bench/doors.py's family (no seeds anywhere): the cold plan
+of each (one run, a fresh scene and planner; verified), the warm re-plans after moving the
+left-hand target by 5 cm (median of `repeats`; verified), the automatic seeds placed, and the
+medians over the family. Targets: cold <= 1.5 s, warm <= 100 ms.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
+import tempfile
 import time
 from pathlib import Path
 from types import MappingProxyType
@@ -27,6 +35,9 @@ from planner_core.robot import load_robot
 from planner_core.scene import load_scene
 from planner_core.sequence import SeedSpec, load_sequence, parse_sequence
 from planner_core.verify import verify_kinematic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from doors import family, write_door  # noqa: E402  (bench/doors.py, next to this file)
 
 SEQUENCES = Path(__file__).resolve().parents[1] / "environments" / "sequences"
 
@@ -97,12 +108,61 @@ def bench_robot(name: str, repeats: int, search_path: str | None, cold_runs: int
     }
 
 
+def bench_door(door, folder: Path, robot, repeats: int) -> dict:
+    path = write_door(door, folder)
+    scene = load_scene(parse_sequence(path).environment)
+    sequence = load_sequence(path, scene, robot)
+    started, cpu = time.perf_counter(), time.process_time()
+    planner = KinematicPlanner(scene, robot)
+    plan = planner.plan(sequence)
+    cold, cold_cpu = time.perf_counter() - started, time.process_time() - cpu
+    verified = verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
+    warm, warm_cpu, kept = [], [], True
+    for k in range(repeats):
+        moved = moved_target(sequence, 0, "LH", np.array([0.0, 0.0, 0.05 if k % 2 == 0 else -0.05]))
+        started, cpu = time.perf_counter(), time.process_time()
+        replanned = planner.plan(moved)
+        warm.append(time.perf_counter() - started)
+        warm_cpu.append(time.process_time() - cpu)
+        kept &= replanned.solvers["polygonal"] == "kept (same layout)"
+        verified &= verify_kinematic(replanned, scene, robot, reach_polytopes(robot)).passed
+    return {"cold_s": round(cold, 3), "cold_cpu_s": round(cold_cpu, 3), "cold_iris_s": round(plan.timings_s["iris"], 3),
+            "warm_median_ms": round(1e3 * float(np.median(warm)), 1),
+            "warm_cpu_median_ms": round(1e3 * float(np.median(warm_cpu)), 1), "verified": bool(verified),
+            "warm_kept_layout": bool(kept), "auto_seeds": sum(s.origin == "auto" for s in plan.seeds)}
+
+
+def bench_doors(repeats: int, names: list[str] | None) -> dict:
+    """Wall and CPU times (process_time: this process's CPU, which a loaded machine does not
+    inflate the way it inflates wall time) of the family's plans."""
+    robot = load_robot("g1")
+    reach_polytopes(robot)
+    chosen = [door for door in family() if not names or door.name in names]
+    with tempfile.TemporaryDirectory() as folder:
+        doors = {door.name: bench_door(door, Path(folder), robot, repeats) for door in chosen}
+    rows = list(doors.values())
+    median = lambda key: round(float(np.median([r[key] for r in rows])), 3)  # noqa: E731
+    return {
+        "doors": doors,
+        **{f"{key}_median": median(key) for key in ("cold_s", "cold_cpu_s", "cold_iris_s", "warm_median_ms", "warm_cpu_median_ms")},
+        "cold_max_s": max(r["cold_s"] for r in rows),
+        "warm_max_ms": max(r["warm_median_ms"] for r in rows),
+        "all_verified": all(r["verified"] for r in rows),
+        "targets": {"cold_s": 1.5, "warm_ms": 100.0},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub", "talos"])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--doors", action="store_true", help="the generated door family instead (G1, no seeds)")
+    parser.add_argument("--door", nargs="+", default=None, help="with --doors: only these doors (e.g. door_s35_w65_h175)")
     parser.add_argument("--robot-path", default=os.environ.get("MCPLAN_ROBOT_PATH", str(Path(__file__).resolve().parents[2] / "shared" / "robots")))
     args = parser.parse_args()
+    if args.doors:
+        print(json.dumps(bench_doors(args.repeats, args.door), indent=2))
+        return
     results = {name: bench_robot(name, args.repeats, args.robot_path) for name in args.robots}
     results["targets"] = {"g1_cold_s": 1.0, "g1_warm_ms": 100.0}
     print(json.dumps(results, indent=2))

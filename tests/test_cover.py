@@ -14,6 +14,7 @@ from planner_core.errors import InfeasibleError, SpecError
 from planner_core.free_space import clearance_grid, free_path
 from planner_core.geometry import Polytope
 from planner_core.kinematic import KinematicOptions, KinematicPlanner
+from planner_core.kinematic import regions as regions_module
 from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document, write_plan
 from planner_core.reach import reach_polytopes
 from planner_core.robot import load_robot
@@ -22,6 +23,7 @@ from planner_core.sequence import SeedSpec, load_sequence, plan_targets, sequenc
 from planner_core.verify import verify_kinematic
 
 from test_kinematic import SEQUENCES
+from test_kinematic import with_target
 
 DOORWAY = np.array([0.355, 0.0, 1.0])   # in the knee-knocker's doorway, above the sill
 NO_COVER = KinematicOptions(auto_seeds=0)
@@ -141,3 +143,48 @@ def test_the_plan_json_keeps_the_seeds_and_their_origins(unseeded, tmp_path):
     document["seeds"][0]["origin"] = "guessed"
     with pytest.raises(SpecError, match=r"seeds\[0\].*origin 'guessed'"):
         kinematic_plan_from_dict(document, tmp_path / "plan.json", scene, robot)
+
+
+def test_a_5cm_move_reuses_the_automatic_seeds(unseeded, monkeypatch):
+    """The live loop: after the first plan placed its automatic seeds, moving the left foot and
+    knee targets (or a hand target) by 5 cm re-plans from the cached seeds, without a new
+    free-space search, and keeps the layout (the warm working-set re-solve)."""
+    scene, robot, sequence = unseeded
+    planner = KinematicPlanner(scene, robot)
+    first = planner.plan(sequence)
+    auto = [(s.frame, tuple(s.point)) for s in first.seeds if s.origin == "auto"]
+
+    def no_search(*_):
+        raise AssertionError("a 5 cm move searched the free space again")
+
+    monkeypatch.setattr(regions_module, "free_path", no_search)
+    def moved(sequence, segment, frame, delta):
+        return with_target(sequence, segment, frame, np.asarray(sequence.segments[segment].motion[frame]) + delta)
+
+    step = np.array([0.05, 0.0, 0.0])
+    leg = moved(moved(sequence, 1, "LF", step), 1, "LK", step)
+    for edited in (leg, moved(sequence, 0, "LH", np.array([0.0, 0.0, 0.05]))):
+        plan = planner.plan(edited)
+        assert [(s.frame, tuple(s.point)) for s in plan.seeds if s.origin == "auto"] == auto
+        assert plan.solvers["polygonal"] == "kept (same layout)"
+        assert verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
+
+
+def test_dragging_a_seed_whose_region_no_path_uses_keeps_the_compiled_problems(unseeded):
+    """A seed for LH (second-to-last frame: its new region shifts RH's region indices) moved by
+    5 cm regrows its region, but the paths do not use it: the layout is kept and every piece
+    still refers to the region that holds its control points."""
+    scene, robot, sequence = unseeded
+    planner = KinematicPlanner(scene, robot)
+    point = np.asarray(planner.plan(sequence).planned.start["LH"]) + np.array([0.0, 0.0, 0.25])
+    for move, shift in enumerate((0.0, 0.05, 0.0)):
+        seed = SeedSpec(point=point + np.array([shift, 0.0, 0.0]), frames=frozenset({"LH"}))
+        plan = planner.plan(dataclasses.replace(sequence, seeds=(seed,)))
+        [own] = [s for s in plan.seeds if s.origin == "sequence"]
+        assert np.allclose(plan.regions[own.region].seed, seed.point)
+        for frame, trajectory in plan.trajectories.items():
+            for piece in trajectory.pieces:
+                assert piece.region in plan.frame_regions[frame]
+                assert plan.regions[piece.region].contains(piece.control_points, tol=1e-6).all()
+        assert verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
+        assert plan.solvers["polygonal"] == "kept (same layout)", move

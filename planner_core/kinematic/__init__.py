@@ -56,7 +56,7 @@ class KinematicPlanner:
     robot: object
     options: KinematicOptions = field(default_factory=KinematicOptions)
     _regions: dict = field(default_factory=dict)
-    _compiled: tuple | None = None   # (layout key, BezierProblem, WarmStart)
+    _compiled: tuple | None = None   # (layout key, BezierProblem, WarmStart, the regions it was built on)
     _reach: dict | None = None
 
     def plan(self, sequence: MotionSequence) -> KinematicPlan:
@@ -77,13 +77,14 @@ class KinematicPlanner:
         key = layout_key(layout, regions, sequence)
         timings = {"iris": iris_done - started, "polygonal": 0.0}
         solvers = {}
+        built_on = regions
         if self._compiled is not None and self._compiled[0] == key:
-            _, bezier, warm = self._compiled
+            _, bezier, warm, built_on = self._compiled
             bezier.set_known(planned)
             solvers["polygonal"] = "kept (same layout)"
             solvers["bezier"], warm = resolve(bezier.problem, warm)
             if warm is not None:
-                self._compiled = (key, bezier, warm)
+                self._compiled = (key, bezier, warm, built_on)
         if solvers.get("bezier") != "CLARABEL":
             # first plan of this layout, or the warm re-solve with the kept time distribution did
             # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
@@ -92,12 +93,13 @@ class KinematicPlanner:
             timings["polygonal"] = time.perf_counter() - polygonal_started
             bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
             solvers["bezier"], warm = self.solve_cold(bezier, layout)
-            self._compiled = (key, bezier, warm)
+            built_on = regions
+            self._compiled = (key, bezier, warm, built_on)
         done = time.perf_counter()
         timings["bezier_solver"] = float(bezier.problem.solver_stats.solve_time or 0.0)
         timings["bezier"] = done - started - timings["iris"] - timings["polygonal"]
         timings["total"] = done - started
-        return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, timings=timings,
+        return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, built_on, timings=timings,
                              solvers=solvers, scene=self.scene, robot=self.robot)
 
     def time_distribution(self, sequence, layout: Layout, regions, reach) -> tuple[dict, str, float]:
@@ -150,20 +152,24 @@ class KinematicPlanner:
 
 
 def layout_key(layout: Layout, regions: list[Region], sequence: MotionSequence) -> tuple:
-    """What the compiled problems depend on besides their Parameters."""
+    """What the compiled problems depend on besides their Parameters: the region (object) of every
+    edge, not its index, so that a region the paths do not use (a seed being dragged elsewhere)
+    neither rebuilds them nor, by shifting the indices of later frames' regions, forces a rebuild."""
     return (
         layout.points_per_segment,
-        tuple(layout.frames[f].edge_regions for f in FRAMES),
-        tuple(id(r) for r in regions),
+        tuple(tuple(id(regions[g]) for g in layout.frames[f].edge_regions) for f in FRAMES),
         tuple((s.duration, tuple(sorted(s.motion)), tuple(sorted(s.free))) for s in sequence.segments),
     )
 
 
-def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: BezierProblem, timings, solvers, scene, robot) -> KinematicPlan:
+def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: BezierProblem, built_on, timings, solvers, scene, robot) -> KinematicPlan:
+    """The plan; `built_on` is the region list `bezier` was built on, whose indices its pieces use
+    (a kept problem's regions may sit at other indices of this plan's list)."""
     trajectories = {}
     for frame in FRAMES:
+        own = frame_regions[frame].regions
         pieces = tuple(
-            BezierPiece(t0=p.t0, t1=p.t1, region=p.region, control_points=bezier.control_points(frame, k))
+            BezierPiece(t0=p.t0, t1=p.t1, region=offsets[frame] + own.index(built_on[p.region]), control_points=bezier.control_points(frame, k))
             for k, p in enumerate(bezier.pieces[frame])
         )
         trajectories[frame] = FrameTrajectory(frame, pieces)
