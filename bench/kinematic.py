@@ -30,6 +30,7 @@ from types import MappingProxyType
 import numpy as np
 
 from planner_core.kinematic import KinematicPlanner
+from planner_core.kinematic.solvers import KEPT
 from planner_core.reach import reach_polytopes
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
@@ -124,7 +125,7 @@ def bench_door(door, folder: Path, robot, repeats: int) -> dict:
         replanned = planner.plan(moved)
         warm.append(time.perf_counter() - started)
         warm_cpu.append(time.process_time() - cpu)
-        kept &= replanned.solvers["polygonal"] == "kept (same layout)"
+        kept &= replanned.solvers["polygonal"] == KEPT
         verified &= verify_kinematic(replanned, scene, robot, reach_polytopes(robot)).passed
     return {"cold_s": round(cold, 3), "cold_cpu_s": round(cold_cpu, 3), "cold_iris_s": round(plan.timings_s["iris"], 3),
             "warm_median_ms": round(1e3 * float(np.median(warm)), 1),

@@ -15,6 +15,7 @@ from planner_core.free_space import clearance_grid, free_path
 from planner_core.geometry import Polytope
 from planner_core.kinematic import KinematicOptions, KinematicPlanner
 from planner_core.kinematic import regions as regions_module
+from planner_core.kinematic.solvers import KEPT
 from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document, write_plan
 from planner_core.reach import reach_polytopes
 from planner_core.robot import load_robot
@@ -166,7 +167,7 @@ def test_a_5cm_move_reuses_the_automatic_seeds(unseeded, monkeypatch):
     for edited in (leg, moved(sequence, 0, "LH", np.array([0.0, 0.0, 0.05]))):
         plan = planner.plan(edited)
         assert [(s.frame, tuple(s.point)) for s in plan.seeds if s.origin == "auto"] == auto
-        assert plan.solvers["polygonal"] == "kept (same layout)"
+        assert plan.solvers["polygonal"] == KEPT
         assert verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
 
 
@@ -187,4 +188,4 @@ def test_dragging_a_seed_whose_region_no_path_uses_keeps_the_compiled_problems(u
                 assert piece.region in plan.frame_regions[frame]
                 assert plan.regions[piece.region].contains(piece.control_points, tol=1e-6).all()
         assert verify_kinematic(plan, scene, robot, reach_polytopes(robot)).passed
-        assert plan.solvers["polygonal"] == "kept (same layout)", move
+        assert plan.solvers["polygonal"] == KEPT, move

@@ -10,6 +10,7 @@ import base64
 import re
 import time
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -19,8 +20,9 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.sequence import parse_sequence  # noqa: E402
-from workbench import seqfile  # noqa: E402
+from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
+from workbench.files import Workspace  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
 from workbench.plots import force_series  # noqa: E402
 from workbench.session import Session, packaged_sequences  # noqa: E402
@@ -36,10 +38,11 @@ def press(button) -> None:
 
 
 @pytest.fixture(scope="module")
-def workbench():
+def workbench(tmp_path_factory):
     session = Session.open(str(KNEE_KNOCKER))
     server = viser.ViserServer(host="127.0.0.1", port=0)
-    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    workspace = Workspace.at(tmp_path_factory.mktemp("workdir"))
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan", workspace=workspace)
     session.wait_for(0, PLAN_TIMEOUT_S)
     yield wb
     wb.close()
@@ -70,7 +73,7 @@ def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
     path.write_text("robot = 'g1'\n")
     sequence = parse_sequence(KNEE_KNOCKER)
 
-    def broken_replace(src, dst):
+    def broken_replace(*_):
         raise OSError("disk full")
 
     monkeypatch.setattr(seqfile.os, "replace", broken_replace)
@@ -202,15 +205,112 @@ def test_time_slider_poses_robot_and_reach(workbench):
     wb.region_toggles["LH"].value = True
 
 
-def test_save_and_open(workbench, tmp_path):
-    wb = workbench
-    path = tmp_path / "mine.seq.toml"
-    wb.editor.path.value = str(path)
-    press(wb.editor.save_button)
+def test_save_and_open(workbench):
+    wb, files = workbench, workbench.editor.files
+    path = files.workspace.workdir / "mine.seq.toml"
+    files.path.value = "mine.seq.toml"
+    press(files.save_button)
     assert seqfile.sequences_equal(parse_sequence(path), wb.session.sequence)
-    press(wb.editor.open_button)
+    assert wb.session.path == path and files.path.value == "mine.seq.toml"
+    press(files.open_button)
     settle(wb)
     assert wb.session.path == path and wb.session.result.ok
+
+
+def is_error(wb) -> bool:
+    return wb.status_text.startswith("<span style='color:#dc1e1e'>")
+
+
+@pytest.mark.parametrize("name", ["../x.toml", "/tmp/mcplan_outside.seq.toml", "~/x.seq.toml", ".bashrc_like"])
+def test_saves_outside_the_work_folder_are_refused_with_a_status(workbench, name):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = name
+    press(files.save_button)
+    assert is_error(wb) and "save:" in wb.status_text
+    assert not (files.workspace.workdir.parent / "x.toml").exists() and not Path("/tmp/mcplan_outside.seq.toml").exists()
+
+
+def test_opening_a_foreign_file_is_refused_without_echoing_it(workbench):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = "/etc/shadow"
+    press(files.open_button)
+    assert is_error(wb) and "only *.seq.toml" in wb.status_text and "root:" not in wb.status_text
+    outside = files.workspace.workdir.parent / "foreign.toml"
+    outside.write_text('api_token = "hunter2"\n')
+    files.path.value = str(outside)
+    press(files.open_button)
+    assert is_error(wb) and "outside the work folder" in wb.status_text and "api_token" not in wb.status_text
+
+
+def test_overwriting_a_packaged_sequence_needs_confirmation(workbench, tmp_path, monkeypatch):
+    wb, files = workbench, workbench.editor.files
+    packaged = tmp_path / "environments"                   # a source checkout as the work folder
+    (packaged / "sequences").mkdir(parents=True)
+    target = packaged / "sequences" / "g1_knee_knocker.seq.toml"
+    target.write_text(KNEE_KNOCKER.read_text())
+    target.chmod(0o644)
+    monkeypatch.setattr(files, "workspace", Workspace(workdir=tmp_path.resolve(), packaged=(packaged.resolve(),)))
+    edited = seqfile.set_duration(wb.session.sequence, 0, 2.75)
+    monkeypatch.setattr(wb.session, "sequence", edited)
+    files.path.value = "environments/sequences/g1_knee_knocker.seq.toml"
+    press(files.save_button)
+    assert "confirm" in wb.status_text and target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.cancel_overwrite_button)
+    assert wb.status_text == "save cancelled" and files.confirm_dialog is None
+    assert target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.save_button)
+    press(files.overwrite_button)
+    assert wb.status_text.startswith("saved") and parse_sequence(target).segments[0].duration == 2.75
+    assert "# 1: left hand" in target.read_text() and (target.stat().st_mode & 0o777) == 0o644
+
+
+def buttons(wb) -> list[tuple[str, object]]:
+    """Every button of the workbench's panels, by attribute name."""
+    found = []
+    for owner in (wb, wb.editor, wb.editor.files):
+        for name, value in vars(owner).items():
+            if isinstance(value, viser.GuiButtonHandle):
+                found.append((f"{type(owner).__name__}.{name}", value))
+    return found
+
+
+def clicked_method(button) -> tuple[object, str]:
+    """The panel object and the name of the method a button's click callback calls."""
+    (callback,) = button._impl.update_cb
+    owner = next(cell.cell_contents for cell in callback.__closure__ if not callable(cell.cell_contents))
+    (name,) = [n for n in callback.__code__.co_names if n.startswith("on_")]
+    return owner, name
+
+
+def test_every_button_reports_its_errors_in_the_status(workbench, monkeypatch):
+    """Each button's callback is guarded on its own panel, and an exception in it reaches the status
+    line (Workbench buttons too: they have no `wb`)."""
+    wb = workbench
+    found = buttons(wb)
+    assert {"Workbench.json_button", "Workbench.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
+    for label, button in found:
+        owner, name = clicked_method(button)
+        assert hasattr(getattr(type(owner), name), "__wrapped__"), f"{label} calls {name}, which is not guarded"
+
+        def failing(self, *args, **kwargs):
+            raise RuntimeError(f"boom in {label}")
+
+        failing.__name__ = name
+        from workbench.guard import guarded
+
+        with monkeypatch.context() as patch:
+            patch.setattr(type(owner), name, guarded(failing))
+            wb.set_status("ready")
+            press(button)
+        assert is_error(wb) and f"boom in {label}" in wb.status_text, label
+
+
+def test_export_of_an_infeasible_plan_says_why(workbench, monkeypatch):
+    wb = workbench
+    monkeypatch.setattr(wb.session, "result", replace(wb.session.result, plan=None))
+    wb.set_status("ready")
+    press(wb.json_button)
+    assert is_error(wb) and "download json:" in wb.status_text and "no plan to export" in wb.status_text
 
 
 def test_plan_json_download(workbench):
@@ -225,12 +325,18 @@ def test_plan_json_download(workbench):
     assert tomllib.loads(seqfile.sequence_to_toml(wb.session.sequence))["segments"] == data["sequence"]["segments"]
 
 
+def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monkeypatch):
+    """The workbench's own guarded callbacks (not only the editor's) show their errors."""
+    def full_disk(*_):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(app.export, "plan_json", full_disk)
+    press(workbench.json_button)
+    assert "download json" in workbench.status_text and "no space left" in workbench.status_text
+
+
 # ----------------------------------------------------------------------------------------------
 # Dynamic job (spawned worker process, test doubles)
-
-
-def request_for(wb, kinematic=False) -> JobRequest:
-    return JobRequest(sequence_toml=seqfile.sequence_to_toml(wb.session.sequence), kinematic=kinematic)
 
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
@@ -324,7 +430,7 @@ def test_pickers_switch_sequence_environment_and_robot():
     wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
     try:
         session.wait_for(0, PLAN_TIMEOUT_S)
-        editor = wb.editor
+        editor = wb.editor.files
         editor.sequence_dropdown.value = "g1_high_step_rail"
         result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
         assert result.ok, result.message
