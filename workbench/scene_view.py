@@ -160,6 +160,7 @@ class SceneView:
     marker_handles: dict[str, object] = field(default_factory=dict)
     seed_handles: dict[int, object] = field(default_factory=dict)
     seed_region_handles: dict[int, object] = field(default_factory=dict)
+    auto_seed_handle: object = None
     target_handles: list = field(default_factory=list)
     reach_handle: object = None
     reach_polytopes: dict | None = None
@@ -237,9 +238,23 @@ class SceneView:
                 elif frame in self.knot_handles:
                     self.knot_handles.pop(frame).remove()
             self._draw_targets(plan, sequence, highlight)
+            self._draw_auto_seeds(plan)
             self.highlighted_frames = set(highlight)
             self.draw_count += 1
             self.last_draw_at = time.perf_counter()
+
+    def _draw_auto_seeds(self, plan: KinematicPlan) -> None:
+        """The seeds the planner placed itself: small squares in their frame's colour (the seeds
+        of the Seeds tab are spheres)."""
+        auto = [s for s in plan.seeds if s.origin == "auto"]
+        if self.auto_seed_handle is not None:
+            self.auto_seed_handle.remove()
+            self.auto_seed_handle = None
+        if auto:
+            self.auto_seed_handle = self.server.scene.add_point_cloud(
+                "/auto_seeds", np.array([s.point for s in auto], dtype=np.float32),
+                colors=np.array([FRAME_COLORS[s.frame] for s in auto], dtype=np.uint8), point_size=0.03, point_shape="square",
+            )
 
     def _draw_targets(self, plan: KinematicPlan, sequence: MotionSequence, highlight) -> None:
         for handle in self.target_handles:
