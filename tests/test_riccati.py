@@ -178,3 +178,27 @@ def test_the_dynamic_stage_solves_with_it(monkeypatch, problem):
     monkeypatch.setattr(solve._riccati, "SolverBoxFDDP", lambda p: made.append(p) or original(p))
     outcome = solve.run_solver(dp, xs, us, replace(DynamicOptions(), max_iterations=1))
     assert made and outcome.iterations == 1
+
+
+def test_the_twin_releases_replaced_models_on_the_calling_thread():
+    """Regression (the suite's rare SIGSEGV): a model that ShootingProblem.updateModel replaced was last
+    held by the twin's bookkeeping, and the background thread that remakes the twin datas released it,
+    freeing Python objects without the GIL while the main thread ran Python. Replaced models must die
+    on the thread that called solve (the one holding the GIL)."""
+    import threading
+    import weakref
+
+    horizon = 12
+    models = [crocoddyl.ActionModelLQR(4, 2) for _ in range(horizon)]
+    problem = crocoddyl.ShootingProblem(np.zeros(4), models, crocoddyl.ActionModelLQR(4, 2))
+    problem.nthreads = 2
+    solver = with_its_twin(_riccati.SolverFDDP(problem), [], [])
+    died = []
+    finalizers = [weakref.finalize(m, lambda: died.append(threading.get_ident())) for m in models]
+    for t in range(horizon):
+        problem.updateModel(t, crocoddyl.ActionModelLQR(4, 2))
+    del models
+    assert not died   # the twin still holds them
+    with_its_twin(solver, [], [])
+    assert len(died) == horizon and not any(f.alive for f in finalizers)
+    assert set(died) == {threading.get_ident()}

@@ -68,37 +68,48 @@ typedef std::vector<std::shared_ptr<ActionDataAbstract>> ActionDatas;
 // The twin: a second set of action datas for a problem's knots (T running, then the terminal one),
 // made on a background thread at the lowest CPU priority, so that it takes the time the solve leaves
 // idle. Datas are remade only for the knots whose model changed since they were made.
+//
+// The maker thread never drops a shared_ptr. Models made in Python reach C++ as shared_ptrs whose
+// deleter releases the Python object (Boost.Python's shared_ptr_deleter, without taking the GIL). After
+// a collision round's ShootingProblem.updateModel, the twin's made_for_ held the last reference to the
+// node's old model: overwriting it on the maker thread freed that model's Python objects (and
+// decremented the shared state's and actuation's Python reference counts) without the GIL, racing the
+// solve's Python callback on the main thread. That corrupted the Python heap now and then: the
+// suite's rare SIGSEGV (tests/test_riccati.py holds the regression). So the stale entries are
+// released in prepare(), and the thread's work list in stop(), both on the calling (Python) thread;
+// the maker only fills empty slots.
 class TwinDatas {
  public:
   ~TwinDatas() { stop(); }
 
-  // Start making the datas that are missing for `problem`'s models
+  // Start making the datas that are missing for `problem`'s models (called with the GIL held)
   void prepare(const ShootingProblem& problem) {
     stop();
     const std::size_t T = problem.get_T();
     datas_.resize(T + 1);
     made_for_.resize(T + 1);
-    std::vector<std::pair<std::size_t, std::shared_ptr<ActionModelAbstract>>> missing;
     for (std::size_t t = 0; t <= T; ++t) {
       const std::shared_ptr<ActionModelAbstract>& model = t < T ? problem.get_runningModels()[t] : problem.get_terminalModel();
       if (made_for_[t] != model) {
-        missing.emplace_back(t, model);
+        datas_[t].reset();      // here, not on the maker thread (see above)
+        made_for_[t].reset();
+        missing_.emplace_back(t, model);
       }
     }
-    ready_.store(missing.empty(), std::memory_order_release);
-    if (missing.empty()) {
+    ready_.store(missing_.empty(), std::memory_order_release);
+    if (missing_.empty()) {
       return;
     }
     stopping_.store(false);
-    maker_ = std::thread([this, missing]() {
+    maker_ = std::thread([this]() {
 #ifdef __linux__
       setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 19);   // this thread only
 #endif
-      for (const auto& [t, model] : missing) {
+      for (const auto& [t, model] : missing_) {
         if (stopping_.load()) {
           return;   // the ones made so far are kept
         }
-        datas_[t] = model->createData();
+        datas_[t] = model->createData();   // into empty slots: nothing is released here
         made_for_[t] = model;
       }
       ready_.store(true, std::memory_order_release);
@@ -107,12 +118,13 @@ class TwinDatas {
 
   bool ready() const { return ready_.load(std::memory_order_acquire); }
 
-  // Stop making datas (within one knot) and wait for the thread
+  // Stop making datas (within one knot) and wait for the thread (called with the GIL held)
   void stop() {
     stopping_.store(true);
     if (maker_.joinable()) {
       maker_.join();
     }
+    missing_.clear();
   }
 
   ActionDatas& datas() { return datas_; }   // (only once ready)
@@ -120,6 +132,7 @@ class TwinDatas {
  private:
   ActionDatas datas_;
   std::vector<std::shared_ptr<ActionModelAbstract>> made_for_;   // the model each data was made for
+  std::vector<std::pair<std::size_t, std::shared_ptr<ActionModelAbstract>>> missing_;   // the maker's work
   std::thread maker_;
   std::atomic<bool> ready_{false}, stopping_{false};
 };
