@@ -14,12 +14,22 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import SpecError
-from .geometry import Polytope, frozen_array
-from .spec import Fields, read_toml
+from .geometry import Polytope, chebyshev_ball, frozen_array
+from .spec import Fields, read_bytes, read_toml, shown
 
 OBSTACLE_KINDS = ("box", "polytope", "mesh")
 #: Heights (m) above the start xy that must be free: the robot stands there.
 START_CLEAR_HEIGHT = (0.0, 1.0)
+#: Thinnest obstacle (m): its largest inscribed ball has at least half this diameter. A near-flat
+#: polytope has unit normals fitted to rounding noise, and IRIS regions around it are meaningless.
+MIN_OBSTACLE_THICKNESS = 2e-3
+#: Smallest extent (m) of the IRIS domain on every axis.
+MIN_DOMAIN_EXTENT = 0.1
+#: Most obstacles, surfaces, seeds, and vertices of one polytope obstacle, in a file (each obstacle
+#: and seed costs IRIS time in every frame's regions).
+MAX_OBSTACLES, MAX_SURFACES, MAX_SEEDS, MAX_VERTICES = 200, 100, 50, 10_000
+#: Largest mesh file read (bytes).
+MAX_MESH_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -123,9 +133,9 @@ def resolve_environment(path_or_name: str | Path, relative_to: Path | None = Non
     text = str(path_or_name)
     if not text.endswith(".toml") and "/" not in text:
         path = environments_dir() / f"{text}.toml"
-        if not path.exists():
+        if len(text) > 100 or not path.is_file():
             known = sorted(p.stem for p in environments_dir().glob("*.toml"))
-            raise SpecError(text, "environment", f"no packaged environment of that name (known: {', '.join(known)})")
+            raise SpecError(shown(text), "environment", f"no packaged environment of that name (known: {', '.join(known)})")
         return path
     path = Path(text)
     if not path.is_absolute() and relative_to is not None:
@@ -139,20 +149,19 @@ def load_scene(path_or_name: str | Path) -> Scene:
     root = Fields(read_toml(path), path)
     root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds"})
     domain = read_domain(root.table_of("domain"))
-    obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles"))
-    names = [o.name for o in obstacles]
-    for i, name in enumerate(names):
-        if name in names[:i]:
-            raise SpecError(path, f"obstacles[{i}].name", f"duplicate obstacle name {name!r}")
+    obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles", MAX_OBSTACLES))
+    surfaces = tuple(read_surface(fields) for fields in root.tables("surfaces", MAX_SURFACES))
+    check_unique(path, "obstacles", [o.name for o in obstacles])
+    check_unique(path, "surfaces", [s.name for s in surfaces])
     scene = Scene(
-        name=root.string("name", path.stem),
+        name=root.string("name", path.stem, max_length=100),
         description=root.string("description", ""),
         path=path,
         domain=domain,
         obstacles=obstacles,
-        surfaces=tuple(read_surface(fields) for fields in root.tables("surfaces")),
+        surfaces=surfaces,
         start=read_start(root.table_of("start", {})),
-        seeds=tuple(read_seed(fields) for fields in root.tables("seeds")),
+        seeds=tuple(read_seed(fields) for fields in root.tables("seeds", MAX_SEEDS)),
     )
     check_start(scene, root)
     for i, seed in enumerate(scene.seeds):
@@ -160,16 +169,24 @@ def load_scene(path_or_name: str | Path) -> Scene:
     return scene
 
 
+def check_unique(path: Path, key: str, names: list[str]) -> None:
+    """A SpecError naming the first repeated name of the tables `key`."""
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise SpecError(path, f"{key}[{i}].name", f"duplicate {key[:-1]} name {name!r} (also {key}[{names.index(name)}])")
+
+
 def read_domain(fields: Fields) -> Polytope:
     fields.reject_unknown({"lower", "upper"})
     lower, upper = fields.vector("lower", 3), fields.vector("upper", 3)
-    if np.any(upper <= lower):
-        raise fields.error("upper", f"must exceed lower on every axis (lower {lower.tolist()}, upper {upper.tolist()})")
+    if np.any(upper - lower < MIN_DOMAIN_EXTENT):
+        raise fields.error("upper", f"must exceed lower by at least {MIN_DOMAIN_EXTENT} m on every axis "
+                                    f"(lower {lower.tolist()}, upper {upper.tolist()})")
     return Polytope.box(lower, upper)
 
 
 def read_obstacle(fields: Fields, base: Path) -> Obstacle:
-    name = fields.string("name")
+    name = fields.string("name", max_length=100)
     kind = fields.string("kind")
     if kind not in OBSTACLE_KINDS:
         raise fields.error("kind", f"unknown obstacle kind {kind!r} (expected one of: {', '.join(OBSTACLE_KINDS)})")
@@ -178,15 +195,19 @@ def read_obstacle(fields: Fields, base: Path) -> Obstacle:
         vertices = box_vertices(fields)
     elif kind == "polytope":
         fields.reject_unknown({"name", "kind", "vertices"})
-        vertices = fields.matrix("vertices", 3)
+        vertices = fields.matrix("vertices", 3, MAX_VERTICES)
     else:
         fields.reject_unknown({"name", "kind", "path", "scale", "position", "rpy"})
         vertices = mesh_vertices(fields, base)
+    field = "vertices" if kind == "polytope" else ("size" if kind == "box" else "path")
     try:
         polytope = Polytope.from_vertices(vertices)
     except ValueError as error:
-        field = "vertices" if kind == "polytope" else ("size" if kind == "box" else "path")
         raise fields.error(field, f"obstacle {name!r}: {error}") from None
+    _, radius = chebyshev_ball(polytope.A, polytope.b)
+    if not 2 * radius >= MIN_OBSTACLE_THICKNESS:
+        raise fields.error(field, f"obstacle {name!r} is {1e3 * max(2 * radius, 0.0):.2g} mm thick, "
+                                  f"thinner than {1e3 * MIN_OBSTACLE_THICKNESS:g} mm")
     return Obstacle(name=name, kind=kind, polytope=polytope)
 
 
@@ -206,18 +227,20 @@ def mesh_vertices(fields: Fields, base: Path) -> np.ndarray:
     mesh_path = Path(fields.string("path"))
     if not mesh_path.is_absolute():
         mesh_path = base / mesh_path
-    if not mesh_path.exists():
-        raise fields.error("path", f"mesh file not found: {mesh_path}")
     try:
-        mesh = trimesh.load(mesh_path, force="mesh")
+        data = read_bytes(mesh_path, MAX_MESH_BYTES)
+    except SpecError as error:
+        raise fields.error("path", f"mesh {mesh_path}: {error.problem}") from None
+    try:
+        mesh = trimesh.load(trimesh.util.wrap_as_stream(data), file_type=mesh_path.suffix.lstrip(".").lower(), force="mesh")
         vertices = np.asarray(mesh.convex_hull.vertices, dtype=float)
     except Exception as error:  # trimesh raises many types for unreadable files
-        raise fields.error("path", f"cannot read mesh {mesh_path}: {error}") from None
+        raise fields.error("path", f"cannot read mesh {mesh_path}: {type(error).__name__}") from None
     scale_value = fields.raw("scale", 1.0)
     if isinstance(scale_value, list):
         scale = fields.vector("scale", 3)
     else:
-        scale = np.full(3, fields.number("scale", 1.0, positive=True))
+        scale = np.full(3, fields.number("scale", 1.0, positive=True, within=(0.0, 1e3)))
     if np.any(scale <= 0):
         raise fields.error("scale", "must be positive")
     rotation = Rotation.from_euler("xyz", fields.vector("rpy", 3, [0.0, 0.0, 0.0])).as_matrix()
@@ -236,7 +259,7 @@ def read_surface(fields: Fields) -> Surface:
     if norm < 1e-9:
         raise fields.error("normal", "must be a non-zero vector")
     return Surface(
-        name=fields.string("name"),
+        name=fields.string("name", max_length=100),
         point=frozen_array(fields.vector("point", 3)),
         normal=frozen_array(normal / norm),
     )
@@ -244,7 +267,7 @@ def read_surface(fields: Fields) -> Surface:
 
 def read_start(fields: Fields) -> Start:
     fields.reject_unknown({"xy", "yaw"})
-    return Start(xy=frozen_array(fields.vector("xy", 2, [0.0, 0.0])), yaw=fields.number("yaw", 0.0))
+    return Start(xy=frozen_array(fields.vector("xy", 2, [0.0, 0.0])), yaw=fields.number("yaw", 0.0, within=(-10.0, 10.0)))
 
 
 def check_start(scene: Scene, root: Fields) -> None:

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import SpecError
 from .geometry import frozen_array
-from .scene import Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
+from .scene import MAX_SEEDS, Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
 FRAMES = ("T", "LF", "RF", "LK", "RK", "LH", "RH")
@@ -30,6 +30,11 @@ AUTO = "auto"
 FOOT_ON_SURFACE_TOL = 0.02
 #: A fixed hand whose position is within its clearance plus this (m) of a surface holds it.
 HAND_HOLD_TOL = 0.03
+#: Segment durations (s), the number of segments and the whole sequence's duration (s) a file may ask
+#: for: the checks sample every curve at 1 kHz, the dynamic stage puts a knot every few centiseconds.
+SEGMENT_DURATION_S = (0.1, 300.0)
+MAX_SEGMENTS = 100
+MAX_SEQUENCE_S = 600.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,11 +104,16 @@ def sequence_from_table(table: dict, path: Path) -> MotionSequence:
     path = Path(path)
     root = Fields(table, path)
     root.reject_unknown({"robot", "environment", "segments", "seeds", "start", "name", "description"})
-    segments = tuple(read_segment(fields) for fields in root.tables("segments"))
+    root.string("name", "", max_length=100)
+    root.string("description", "")
+    segments = tuple(read_segment(fields) for fields in root.tables("segments", MAX_SEGMENTS))
     if not segments:
         raise root.error("segments", "a sequence needs at least one [[segments]] table")
+    total = sum(segment.duration for segment in segments)
+    if total > MAX_SEQUENCE_S:
+        raise root.error("segments", f"last {total:g} s in all, more than {MAX_SEQUENCE_S:g} s")
     seeds = []
-    for fields in root.tables("seeds"):
+    for fields in root.tables("seeds", MAX_SEEDS):
         fields.reject_unknown({"point", "frames"})
         frames = fields.string_list("frames", [])
         for frame in frames:
@@ -131,7 +141,7 @@ def check_frame_name(fields: Fields, key: str, frame: str) -> None:
 
 def read_segment(fields: Fields) -> Segment:
     fields.reject_unknown({"duration", "motion", "free", "normals"})
-    duration = fields.number("duration", positive=True)
+    duration = fields.number("duration", within=SEGMENT_DURATION_S)
     motion_table = fields.table_of("motion", {})
     motion: dict[str, np.ndarray | str] = {}
     for frame, value in motion_table.table.items():
@@ -215,6 +225,7 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
     """Resolve targets (sole → ankle, auto knees), contacts and approach normals; validate them."""
     where = sequence.path or "sequence"
     start = robot.standing_frame_positions(sequence.start_in(scene))
+    check_start_pose(sequence, scene, start)
     standing_knee_offset = {knee: start[knee] - start[foot] for knee, foot in FOOT_OF.items()}
     position = dict(start)
     surface_of: dict[str, Surface | None] = {f: (scene_ground(scene, start[f], robot, f) if f in FEET else None) for f in FRAMES}
@@ -266,6 +277,17 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
     )
 
 
+def check_start_pose(sequence: MotionSequence, scene: Scene, start: Mapping[str, np.ndarray]) -> None:
+    """Every planned frame of the standing pose must lie inside the IRIS domain (a SpecError naming
+    the `start` that puts it outside: the sequence's, else the environment's)."""
+    where = (sequence.path or "sequence") if sequence.start is not None else (scene.path or scene.name)
+    lower, upper = scene.domain_bounds
+    for frame in FRAMES:
+        if not scene.domain.contains(start[frame]):
+            raise SpecError(where, "start.xy", f"the standing {frame} at {np.round(start[frame], 3).tolist()} is outside "
+                                              f"the domain {lower.tolist()}..{upper.tolist()}")
+
+
 def scene_ground(scene: Scene, ankle: np.ndarray, robot, foot: str) -> Surface | None:
     """The surface a standing foot rests on (its sole point within tolerance of the plane)."""
     sole = ankle - np.array([0.0, 0.0, robot.ankle_height[foot]])
@@ -290,12 +312,16 @@ def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> M
     except SpecError as error:
         if error.field == "environment":
             raise SpecError(path, "environment", error.problem) from None
+        if error.field == "<file>":
+            raise SpecError(path, "environment", f"{error.where}: {error.problem}") from None
         raise
     try:
         robot = robot or load_robot(sequence.robot)
     except SpecError as error:
-        if error.field in ("robot", "<file>"):
+        if error.field == "robot":
             raise SpecError(path, "robot", error.problem) from None
+        if error.field == "<file>":
+            raise SpecError(path, "robot", f"{error.where}: {error.problem}") from None
         raise
     plan_targets(sequence, scene, robot)
     for i, seed in enumerate(sequence.seeds):

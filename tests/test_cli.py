@@ -44,4 +44,4 @@ def test_bad_sequence_is_a_clear_error_not_a_traceback(tmp_path, capsys):
     bad.write_text('robot = "g1"\nenvironment = "knee_knocker"\n[[segments]]\nduration = -1.0\n')
     assert main(["plan", str(bad)]) == 2
     error = capsys.readouterr().err
-    assert "segments[0].duration" in error and "positive" in error
+    assert "segments[0].duration" in error and "between 0.1 and 300" in error

@@ -32,7 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     plan.set_defaults(handler=run_plan)
 
-    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails")
+    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails, "
+                                              "2 when the file is unusable")
     check.add_argument("plan", help="plan JSON written by `mcplan plan` or the workbench")
     check.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     check.set_defaults(handler=run_check)
@@ -112,28 +113,14 @@ def stage_table(plan) -> str:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document
-    from planner_core.reach import reach_polytopes
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import sequence_from_table
-    from planner_core.verify import verify_kinematic
+    """Exit 0 when every check passes, 1 when one fails, 2 (from main) when the file is unusable."""
+    from planner_core.check_plan import check_plan_file
 
-    document = read_plan_document(args.plan)
-    sequence = sequence_from_table(document["sequence"], args.plan)
-    scene = load_scene(sequence.environment)
-    robot = load_robot(sequence.robot, search_path=args.robot_path)
-    plan = kinematic_plan_from_dict(document, args.plan, scene, robot)
-    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
-    if "dynamic" in document:
-        from planner_core.verify_dynamic import contact_targets, verify_dynamic
-
-        reports.append(("dynamic", verify_dynamic(document["dynamic"], robot, scene, targets=contact_targets(plan))))
-    for stage, report in reports:
+    result = check_plan_file(args.plan, args.robot_path)
+    for stage, report in result.reports:
         print(f"{stage} plan:\n{report.table()}")
-    failed = sum(len(report.failed) for _, report in reports)
-    print("PASS" if not failed else f"FAIL: {failed} checks failed")
-    return 0 if not failed else 1
+    print("PASS" if not result.failed else f"FAIL: {result.failed} checks failed")
+    return 0 if not result.failed else 1
 
 
 def run_reach(args: argparse.Namespace) -> int:

@@ -1,6 +1,7 @@
 """Kinematic stage (paper IV-B): motion sequence → region sequences → OCP (7) → timing → OCP (15).
 
-`plan_kinematic(scene, robot, sequence)` plans from scratch. `KinematicPlanner` does the same but
+`plan_kinematic(scene, robot, sequence)` plans from scratch and returns only a plan that passes the
+independent checks (verify.py). `KinematicPlanner` plans without them (they take several warm re-plans' time) but
 keeps what does not change between calls — IRIS regions per (frame, seed), the compiled CVXPY
 Bézier problem per region layout and its near-active rows — so that the workbench's live loop
 re-plans in tens of milliseconds after a target or seed moves. While the layout (region sequence and
@@ -18,11 +19,12 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import SpecError
+from ..errors import InfeasibleError, SpecError
 from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
 from ..sequence import FRAMES, MotionSequence, PlannedSequence, plan_targets
+from ..verify import verify_kinematic
 from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
 from .families import explain_infeasibility, solve_problem
@@ -172,5 +174,14 @@ def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: Be
 
 
 def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> KinematicPlan:
-    """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning)."""
-    return KinematicPlanner(scene, robot, options or KinematicOptions()).plan(sequence)
+    """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning). The plan
+    is returned only if it passes every independent check (verify_kinematic); otherwise an
+    InfeasibleError names the failed checks (a solver's answer that is wrong is never returned)."""
+    planner = KinematicPlanner(scene, robot, options or KinematicOptions())
+    plan = planner.plan(sequence)
+    report = verify_kinematic(plan, scene, robot, planner._reach)
+    if not report.passed:
+        failed = "; ".join(f"{c.name} ({c.frame}) {c.value:.3g} > {c.tolerance:.3g}" for c in report.failed[:6])
+        raise InfeasibleError("kinematic plan", detail=f"the solved plan fails {len(report.failed)} independent "
+                                                       f"checks: {failed}")
+    return plan

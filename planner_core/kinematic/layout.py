@@ -19,6 +19,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..errors import InfeasibleError
 from ..sequence import FRAMES, PlannedSequence
 from .regions import FrameRegions, connect
 
@@ -108,7 +109,8 @@ def deepest(regions: FrameRegions, point: np.ndarray) -> int:
     """The region holding `point` with the most room around it."""
     holding = regions.containing(point)
     if not holding:
-        raise ValueError(f"no region of {regions.frame} holds {point}")
+        raise InfeasibleError("region sequencing", detail=f"no IRIS region of {regions.frame} holds its point "
+                                                          f"{np.round(point, 3).tolist()} (at the domain's edge?)")
     return max(holding, key=lambda i: float(np.min(regions.regions[i].b - regions.regions[i].A @ point)))
 
 
