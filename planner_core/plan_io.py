@@ -11,10 +11,12 @@ import numpy as np
 
 from .errors import SpecError
 from .files import atomic_write_text
+from .frames import FRAMES
 from .geometry import frozen_array
 from .iris import Region
-from .kinematic.result import BezierPiece, FrameTrajectory, KinematicPlan
-from .sequence import FEET, FRAMES, HANDS, plan_targets, sequence_from_table, sequence_to_table
+from .kinematic.result import ORIGINS, BezierPiece, FrameTrajectory, KinematicPlan, PlacedSeed
+from .kinematic.solvers import SolveStatus
+from .sequence import FEET, HANDS, plan_targets, sequence_from_table, sequence_to_table
 from .spec import MAX_DEPTH, Fields, check_depth, read_text, shown
 
 VERSION = 1
@@ -31,6 +33,7 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
              "C": r.C.tolist(), "d": r.d.tolist(), "iterations": r.iterations}
             for i, r in enumerate(plan.regions)
         ],
+        "seeds": [{"frame": s.frame, "point": s.point.tolist(), "origin": s.origin, "region": s.region} for s in plan.seeds],
         "kinematic": {
             "frames": {
                 f: [{"t0": p.t0, "t1": p.t1, "region": p.region, "control_points": p.control_points.tolist()} for p in tr.pieces]
@@ -39,7 +42,7 @@ def plan_to_dict(plan: KinematicPlan, dynamic=None) -> dict:
             "frame_regions": {f: list(ids) for f, ids in plan.frame_regions.items()},
             "timings_s": dict(plan.timings_s),
             "solvers": dict(plan.solvers),
-            "status": plan.status,
+            "status": plan.status.value,
         },
     }
     if dynamic is not None:
@@ -160,12 +163,13 @@ def kinematic_plan_from_dict(document: dict, path: str | Path, scene, robot) -> 
     timings = kinematic.table_of("timings_s", {})
     solvers = kinematic.table_of("solvers", {})
     return KinematicPlan(
+        seeds=read_seeds(document.get("seeds", []), path, len(regions)),
         robot=document["robot"], environment=document["environment"], sequence=sequence,
         planned=plan_targets(sequence, scene, robot), regions=regions,
         frame_regions=MappingProxyType(ids), trajectories=MappingProxyType(trajectories),
         timings_s=MappingProxyType({k: timings.number(k) for k in timings.table}),
         solvers=MappingProxyType({k: solvers.string(k) for k in solvers.table}),
-        status=kinematic.string("status", "optimal"),
+        status=_status(kinematic.table, path),
     )
 
 
@@ -213,3 +217,30 @@ def _span(item, where, field: str) -> dict:
             "point": _array(fields.raw("point"), (3,), where, f"{field}.point").tolist(),
             "normal": _array(fields.raw("normal"), (3,), where, f"{field}.normal").tolist(),
             "mu": fields.number("mu")}
+
+
+def _status(kinematic: dict, path: str | Path) -> SolveStatus:
+    value = kinematic.get("status", SolveStatus.OPTIMAL.value)
+    try:
+        return SolveStatus(value)
+    except ValueError:
+        known = ", ".join(status.value for status in SolveStatus)
+        raise SpecError(path, "kinematic.status", f"unknown status {value!r} (known: {known})") from None
+
+
+def read_seeds(entries, path: str | Path, region_count: int) -> tuple[PlacedSeed, ...]:
+    """The plan's `seeds` (absent in plans written before they were recorded: none)."""
+    if not isinstance(entries, list) or len(entries) > MAX_REGIONS:
+        raise SpecError(path, "seeds", f"expected a list of at most {MAX_REGIONS} seeds")
+    seeds = []
+    for i, entry in enumerate(entries):
+        try:
+            seed = PlacedSeed(str(entry["frame"]), frozen_array(entry["point"]), str(entry["origin"]), int(entry["region"]))
+        except (KeyError, TypeError, ValueError) as error:
+            raise SpecError(path, f"seeds[{i}]", f"expected frame, point, origin and region: {error}") from None
+        if (seed.frame not in FRAMES or seed.origin not in ORIGINS or not 0 <= seed.region < region_count
+                or seed.point.shape != (3,) or not np.all(np.isfinite(seed.point))):
+            raise SpecError(path, f"seeds[{i}]", f"frame {seed.frame!r} (one of {', '.join(FRAMES)}), origin {seed.origin!r} "
+                            f"(one of {', '.join(ORIGINS)}), region {seed.region} (0..{region_count - 1}), point of 3 numbers")
+        seeds.append(seed)
+    return tuple(seeds)

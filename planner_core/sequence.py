@@ -16,15 +16,11 @@ from typing import Mapping
 import numpy as np
 
 from .errors import SpecError
+from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
 from .scene import MAX_SEEDS, Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
-FRAMES = ("T", "LF", "RF", "LK", "RK", "LH", "RH")
-FEET = ("LF", "RF")
-HANDS = ("LH", "RH")
-KNEE_OF = {"LF": "LK", "RF": "RK"}
-FOOT_OF = {"LK": "LF", "RK": "RF"}
 AUTO = "auto"
 #: A foot target must lie this close (m) to a contact surface.
 FOOT_ON_SURFACE_TOL = 0.02
@@ -323,7 +319,12 @@ def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> M
         if error.field == "<file>":
             raise SpecError(path, "robot", f"{error.where}: {error.problem}") from None
         raise
+    check_sequence(sequence, scene, robot)
+    return sequence
+
+
+def check_sequence(sequence: MotionSequence, scene: Scene, robot) -> None:
+    """Check a parsed sequence against its scene and robot: targets, contacts and seeds (SpecError)."""
     plan_targets(sequence, scene, robot)
     for i, seed in enumerate(sequence.seeds):
-        check_seed(scene, seed.point, where=path, field=f"seeds[{i}].point")
-    return sequence
+        check_seed(scene, seed.point, where=sequence.path or "sequence", field=f"seeds[{i}].point")

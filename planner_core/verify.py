@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .checks import Check, Report
+from .frames import KNEE_OF
 from .geometry import Polytope
 
 SAMPLE_RATE_HZ = 1000.0
@@ -19,7 +20,6 @@ CONTAINMENT_TOL = 1e-5
 LINK_TOL = 1e-3
 TARGET_TOL = 1e-3
 STILL_TOL = 1e-3
-KNEE_OF = {"LF": "LK", "RF": "RK"}
 #: Continuity tolerance at a junction of two pieces: position (m), velocity (m/s), acceleration (m/s²).
 JUNCTION_TOL = (1e-6, 1e-4, 1e-2)
 #: Fastest and most accelerated a planned frame may be (m/s, m/s²), any frame: a humanoid's torso,

@@ -9,7 +9,8 @@ import pinocchio as pin
 
 from ..knots import along
 from ..sequence import FEET, FRAMES, HANDS
-from .collision import distance_residual, obstacle_shapes
+from ..collision_shapes import obstacle_shapes
+from .collision import distance_residual
 from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
 
 GRAVITY = 9.81
@@ -32,7 +33,7 @@ def contact_spans(kin_plan, options) -> tuple[ContactSpan, ...]:
             spans.append((frame, current[0], float(times[-1]), current[1]))
     return tuple(
         ContactSpan(frame=f, t0=t0, t1=t1, surface=s.name, point=tuple(float(x) for x in s.point),
-                    normal=tuple(float(x) for x in s.normal), mu=options.mu(s.name))
+                    normal=tuple(float(x) for x in s.normal), mu=options.contacts.mu(s.name))
         for f, t0, t1, s in sorted(spans, key=lambda item: (item[1], item[0]))
     )
 

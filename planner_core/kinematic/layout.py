@@ -20,7 +20,8 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..sequence import FRAMES, PlannedSequence
+from ..frames import FRAMES
+from ..sequence import PlannedSequence
 from .regions import FrameRegions, connect
 
 
@@ -58,9 +59,6 @@ class Layout:
     @property
     def points(self) -> int:
         return int(sum(self.points_per_segment)) + 1
-
-    def segment_of_edge(self, edge: int) -> int:
-        return int(np.searchsorted(np.cumsum(self.points_per_segment), edge, side="left"))
 
 
 def known_positions(planned: PlannedSequence, frame: str) -> list[np.ndarray | None]:
