@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     plan.set_defaults(handler=run_plan)
 
-    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails")
+    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails, "
+                                              "2 when the file is unusable")
     check.add_argument("plan", help="plan JSON written by `mcplan plan` or the workbench")
     check.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     check.set_defaults(handler=run_check)
@@ -129,22 +130,14 @@ def stage_table(plan) -> str:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from planner_core.inputs import read_plan
-    from planner_core.reach import reach_polytopes
-    from planner_core.verify import verify_kinematic
+    """Exit 0 when every check passes, 1 when one fails, 2 (from main) when the file is unusable."""
+    from planner_core.check_plan import check_plan_file
 
-    loaded = read_plan(args.plan, args.robot_path)
-    plan, scene, robot = loaded.plan, loaded.inputs.scene, loaded.inputs.robot
-    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
-    if "dynamic" in loaded.document:
-        from planner_core.verify_dynamic import contact_targets, verify_dynamic
-
-        reports.append(("dynamic", verify_dynamic(loaded.document["dynamic"], robot, scene, targets=contact_targets(plan))))
-    for stage, report in reports:
+    result = check_plan_file(args.plan, args.robot_path)
+    for stage, report in result.reports:
         print(f"{stage} plan:\n{report.table()}")
-    failed = sum(len(report.failed) for _, report in reports)
-    print("PASS" if not failed else f"FAIL: {failed} checks failed")
-    return 0 if not failed else 1
+    print("PASS" if not result.failed else f"FAIL: {result.failed} checks failed")
+    return 0 if not result.failed else 1
 
 
 def run_reach(args: argparse.Namespace) -> int:

@@ -49,6 +49,8 @@ REACH_KEYS = frozenset({"samples", "planes", "seed"})
 NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints", "dynamic_options")
 #: Clearance radii (m) outside this range are almost certainly a unit mistake.
 CLEARANCE_RANGE = (0.0, 0.5)
+#: Most reach-polytope samples and half-spaces a profile may ask for (the fit's time grows with both).
+MAX_REACH_SAMPLES, MAX_REACH_PLANES = 200_000, 200
 
 
 def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robot:
@@ -56,6 +58,8 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     path = resolve_profile(name_or_path)
     root = Fields(read_toml(path), path)
     root.reject_unknown(PROFILE_KEYS)
+    name = root.string("name", path.stem, max_length=100)
+    root.string("description", "")
     clearance = _read_clearance(root.table_of("clearance"))
     reach = _read_reach(root.table_of("reach", {}))
     model, collision, visual, files = load_model(root, path, search_path)
@@ -71,7 +75,7 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     apply_limit_overrides(root.table_of("limits", {}), model)
     q0, soles = standing_pose(standing_fields, model, collision, visual, standing, frame_ids)
     return Robot(
-        name=root.string("name", path.stem),
+        name=name,
         profile_path=path,
         model_files=files,
         source_digest=source_digest(root.table, files),
@@ -129,7 +133,7 @@ def _read_reach(fields: Fields) -> ReachOptions:
     fields.reject_unknown(REACH_KEYS)
     default = ReachOptions()
     return ReachOptions(
-        samples=fields.integer("samples", default.samples, minimum=100),
-        planes=fields.integer("planes", default.planes, minimum=4),
-        seed=fields.integer("seed", default.seed, minimum=0),
+        samples=fields.integer("samples", default.samples, minimum=100, maximum=MAX_REACH_SAMPLES),
+        planes=fields.integer("planes", default.planes, minimum=4, maximum=MAX_REACH_PLANES),
+        seed=fields.integer("seed", default.seed, minimum=0, maximum=2 ** 32 - 1),
     )
