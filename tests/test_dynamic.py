@@ -155,8 +155,46 @@ def test_independent_verification_passes(setup, solved):
     assert report.passed, failed
     assert report.check("rnea_torque").value < 1e-6       # same dynamics to rounding
     assert report.check("rnea_base").value < 1e-6
-    # the report's clearance (compiled coal residual, held wrists) is the verification's (coal from Python)
-    assert plan.report.min_clearance_m == pytest.approx(report.check("clearance").value, abs=1e-6)
+    # one source: the report's figures are the verification's (motion_metrics); the clearance is taken
+    # on the problem's robot (wrists held where the plan has them), the same geometry
+    r = plan.report
+    assert r.min_clearance_m == pytest.approx(report.check("clearance").value, abs=1e-9)
+    for name, value in (("friction", r.max_friction_violation), ("centre_of_pressure", r.max_cop_violation_m),
+                        ("no_slip", r.max_contact_speed), ("torque_limits", r.max_torque_ratio),
+                        ("joint_limits", r.max_joint_limit_violation_rad), ("impulse_velocity_jump", r.max_impulse_velocity_jump),
+                        ("ends_past_obstacles", float(r.ends_past_obstacles)), ("ends_on_both_feet", float(r.ends_on_both_feet))):
+        assert value == report.check(name).value, name
+
+
+def test_min_clearance_is_the_minimum_over_every_pair(setup, solved):
+    """The pruned search (bounding spheres against obstacle boxes) finds what coal finds on every pair,
+    also with the robot pushed into the sill."""
+    import coal
+    import pinocchio as pin
+
+    from planner_core.collision_shapes import obstacle_shapes, robot_shapes
+    from planner_core.motion_metrics import min_clearance
+
+    robot, scene, _ = setup
+    plan, _ = solved
+    model, shapes, obstacles = robot.model, robot_shapes(robot), obstacle_shapes(scene)
+    data, request, result = model.createData(), coal.DistanceRequest(), coal.DistanceResult()
+    sill = next(o for o in scene.obstacles if o.name == "sill")
+    for shift in (0.0, float(sill.vertices[:, 0].mean() - plan.q[0][0])):       # standing; the base over the sill
+        q = plan.q[:3].copy()
+        q[:, 0] += shift
+        t = np.arange(3) * 1e-3                                                 # no configurations between the knots
+        brute = np.inf
+        for configuration in q:
+            pin.forwardKinematics(model, data, configuration)
+            for s in shapes:
+                M = data.oMi[s.joint] * s.placement
+                for _, obstacle in obstacles:
+                    result.clear()
+                    brute = min(brute, coal.distance(s.shape, coal.Transform3s(M.rotation, M.translation), obstacle,
+                                                     coal.Transform3s(), request, result))
+        assert min_clearance(model, shapes, obstacles, t, q).distance == pytest.approx(brute, abs=1e-12)
+    assert brute < -0.05                                                        # the second case penetrates
 
 
 def test_verification_detects_tampering(setup, solved):

@@ -23,9 +23,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..collision_shapes import robot_shapes
+from ..collision_shapes import obstacle_shapes, robot_shapes
+from ..motion_metrics import PlanKnots, min_clearance
 from .collision import pair_distances, pairs_at, pairs_within
-from .extract import contact_spans, joint_numbers, knots_from_solution, measure
+from .extract import contact_spans, knots_from_solution, report_figures
 from .initial import ik_configurations, ik_guess, static_guess
 from .locked import full_joint_values, full_knots
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
@@ -135,24 +136,31 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
             solved = None                            # not alive during the next build, unless kept as dp
             if outcomes[key].status != "stalled":   # "auto": FDDP only where BoxFDDP stalled
                 break
+    return _assemble(kin_plan, robot, planning, scene, options, dp, outcomes, chosen, build_seconds, shapes)
+
+
+def _assemble(kin_plan, robot, planning, scene, options, dp, outcomes, chosen, build_seconds, shapes) -> DynamicPlan:
+    """The plan of the chosen solve on the robot's full model, with its report: the figures from the
+    plan's knots (extract.report_figures), the clearance on the problem's robot, whose locked joints
+    stand where the plan has them."""
     best = outcomes[chosen]
-    _, t, q, v, a, tau, forces, jumps = knots_from_solution(dp, best.xs, best.us)
+    solution = knots_from_solution(dp, best.xs, best.us)
+    clearance = min_clearance(dp.model, shapes, obstacle_shapes(scene) if shapes else (), solution.t, solution.q)
+    q, v, tau = full_knots(robot, planning, solution.q, solution.v, solution.a, solution.tau, solution.forces)
     spans = contact_spans(kin_plan, options)
-    numbers = measure(dp, kin_plan, planning, scene, shapes, t, q, v, forces, jumps, spans)
-    q, v, tau = full_knots(robot, planning, q, v, a, tau, forces)
-    numbers.update(joint_numbers(robot, q, v, tau))
+    armature = full_joint_values(robot, planning, dp.model.armature[6:], options.model.armature)   # held joints: a = 0
+    knots = PlanKnots(solution.t, q, v, tau, solution.forces, tuple(s.to_json_dict() for s in spans), armature)
     report = DynamicReport(
         status=best.status, converged=best.status == "converged", iterations=best.iterations, cost=best.cost,
         gap=best.gap, initial_guess=chosen[0], solver=chosen[1], warmup_iterations=best.warmup,
         guesses=MappingProxyType({f"{g}/{solver}": MappingProxyType({"status": o.status, "iterations": o.iterations,
                                                                      "cost": o.cost, "seconds": o.seconds})
                                   for (g, solver), o in outcomes.items()}),
-        solve_seconds=float(sum(o.seconds for o in outcomes.values())), build_seconds=build_seconds, knots=len(t),
-        collision_pairs=dp.collision_pairs, **numbers,
+        solve_seconds=float(sum(o.seconds for o in outcomes.values())), build_seconds=build_seconds, knots=len(solution.t),
+        collision_pairs=dp.collision_pairs, **report_figures(kin_plan, robot, scene, knots, clearance),
     )
     return DynamicPlan(
-        robot=robot.name, environment=scene.name, t=t, q=q, v=v, tau=tau, contacts=spans,
-        forces=MappingProxyType(forces), joint_names=tuple(robot.joint_names),
-        armature=full_joint_values(robot, planning, dp.model.armature[6:], options.model.armature),   # held joints: a = 0
+        robot=robot.name, environment=scene.name, t=solution.t, q=q, v=v, tau=tau, contacts=spans,
+        forces=MappingProxyType(solution.forces), joint_names=tuple(robot.joint_names), armature=armature,
         report=report, options=MappingProxyType(options.to_dict()),
     )

@@ -78,8 +78,8 @@ def pair_distances(layout: "ProblemLayout", configurations) -> list:
     probe = distance_residual(layout.state, layout.nu, layout.shapes, layout.obstacles, everything)
     shape_of = np.array([i for i, _ in everything])
     obstacle_of = np.array([j for _, j in everything])
-    foot_shapes = {f: np.array([s.joint in subtree(model, model.frames[layout.robot.frame_ids[f]].parentJoint)
-                                for s in layout.shapes]) for f in FEET}
+    below = {f: set(model.subtrees[model.frames[layout.robot.frame_ids[f]].parentJoint]) for f in FEET}   # the foot's own links
+    foot_shapes = {f: np.array([s.joint in below[f] for s in layout.shapes]) for f in FEET}
     # a sole resting on an obstacle's top is the contact, not a collision
     resting = {(j, foot): foot_shapes[foot][shape_of] & supports(layout.scene, surface)[obstacle_of]
                for j, contacts in enumerate(layout.kin.planned.contacts) for foot, surface in contacts.items() if foot in FEET}
@@ -102,15 +102,3 @@ def supports(scene, surface) -> np.ndarray:
     level = float(surface.point @ surface.normal) - 1e-3
     return np.array([np.max(obs.vertices @ surface.normal) >= level for obs in scene.obstacles])
 
-
-def subtree(model: pin.Model, joint: int) -> set[int]:
-    """`joint` and every joint below it (for a foot frame's joint: the foot's own links)."""
-    joints = {joint}
-    for j in range(1, model.njoints):
-        k = j
-        while k > 0:
-            if k == joint:
-                joints.add(j)
-                break
-            k = model.parents[k]
-    return joints
