@@ -23,7 +23,6 @@ class RobotShape:
     joint: int
     placement: pin.SE3          # geometry frame in its joint frame
     shape: object               # coal.CollisionGeometry (Convex, Box, Sphere, Cylinder, ...)
-    from_visual: bool
 
 
 def _convex(geometry):
@@ -39,7 +38,7 @@ def robot_shapes(robot) -> tuple[RobotShape, ...]:
     shapes = []
     covered = set()
     for obj in robot.collision_model.geometryObjects:
-        shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry), False))
+        shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(obj.geometry)))
         covered.add(int(obj.parentJoint))
     for obj in robot.visual_model.geometryObjects:
         if int(obj.parentJoint) in covered or int(obj.parentJoint) == 0:
@@ -48,10 +47,10 @@ def robot_shapes(robot) -> tuple[RobotShape, ...]:
         if hasattr(geometry, "buildConvexHull") and hasattr(obj, "meshScale"):
             scale = np.asarray(obj.meshScale, dtype=float)
             if np.allclose(scale, 1.0):
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(geometry), True))
+                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), _convex(geometry)))
             else:
                 convex = convex_hull(np.asarray(geometry.vertices(), dtype=float) * scale)
-                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), convex, True))
+                shapes.append(RobotShape(obj.name, int(obj.parentJoint), pin.SE3(obj.placement), convex))
     return tuple(shapes)
 
 

@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 
 from .knots import along
-from .sequence import FEET, HANDS
-from .soles import sole_frames
+from .frames import FEET, HANDS
+from .robot.soles import sole_frames
 
 GRAVITY = 9.81
 TIME_TOL = 1e-9   # s: knots within this of a span's ends belong to it
@@ -95,7 +95,7 @@ class _Contact(NamedTuple):
     tilt: float           # rad (feet)
 
 
-def _foot(robot, model, data, sole, wrench, span, foot) -> _Contact:
+def _foot(robot, data, sole, wrench, span, foot) -> _Contact:
     """A foot in contact: the sole frame on the body that touches (soles.sole_frames)."""
     oMs = data.oMi[sole.joint] * sole.placement
     point, R = oMs.translation, oMs.rotation
@@ -140,7 +140,7 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model) -> ContactFigures
             fn = float(wrench[:3] @ normal)
             ft = float(np.linalg.norm(wrench[:3] - fn * normal))
             worst["friction"] = max(worst["friction"], max(0.0, ft - span["mu"] * fn, -fn) / weight)
-            c = _foot(robot, model, data, soles[frame], wrench, span, frame) if frame in FEET else _hand(robot, model, data, frame)
+            c = _foot(robot, data, soles[frame], wrench, span, frame) if frame in FEET else _hand(robot, model, data, frame)
             for key, value in (("cop", c.cop), ("spin", c.spin), ("sole_height", c.height), ("sole_tilt", c.tilt)):
                 worst[key] = max(worst[key], value)
             moved = float(np.linalg.norm(c.point - starts.setdefault((frame, span["t0"]), c.point)))

@@ -27,8 +27,8 @@ from .checks import Check, Report
 from .collision_shapes import obstacle_shapes, robot_shapes
 from .knots import SAMPLE_SPACING_S
 from .motion_metrics import contact_targets
-from .sequence import FEET, HANDS
-from .soles import sole_joint
+from .frames import FEET, HANDS
+from .robot.soles import sole_joint
 
 __all__ = ["verify_dynamic", "dynamics_residuals", "contact_targets", "Dynamics"]
 

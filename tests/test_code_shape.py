@@ -12,8 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner_core", "workbench")
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
-#: Over the limits today, being split under issue 18 (the dynamic stage's problem builder and checks).
-KNOWN_LONG = {"planner_core/dynamic/problem.py", "planner_core/verify_dynamic.py:verify_dynamic"}
+#: Over the limits today (none).
+KNOWN_LONG: set[str] = set()
 
 
 def sources() -> dict[str, Path]:

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner_core.dynamic import DynamicOptions, DynamicPlan, DynamicWeights, plan_dynamic
+from planner_core.dynamic import DynamicOptions, DynamicPlan, DynamicStatus, DynamicWeights, plan_dynamic
 from planner_core.dynamic.layout import surface_rotation
 from planner_core.dynamic.nodes import build_nodes
 from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
@@ -256,6 +256,7 @@ def test_json_round_trip(solved):
     text = json.dumps(plan.to_json_dict())
     back = DynamicPlan.from_json_dict(json.loads(text))
     assert np.array_equal(back.q, plan.q) and np.array_equal(back.tau, plan.tau)
+    assert back.status is DynamicStatus.CONVERGED and json.loads(text)["report"]["status"] == "converged"
     assert back.contacts == plan.contacts
     assert all(np.array_equal(back.forces[f], plan.forces[f]) for f in plan.forces)
     assert back.report == plan.report

@@ -11,7 +11,8 @@ import pytest
 
 from planner_core.dynamic.options import GROUPS, DynamicOptions, option_rows
 from planner_core.errors import SpecError
-from planner_core.robot import load_robot, robots_dir
+from planner_core.robot import load_robot
+from planner_core.robot.model_files import robots_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -241,4 +241,4 @@ def test_bad_dynamic_locked_joints_are_named(tmp_path, robots):
     assert error.value.field == "dynamic_locked_joints" and "*_wirst_*" in error.value.problem
     with pytest.raises(SpecError) as error:
         robots("g1").with_locked_joints(["left_wrist_rol_joint"])
-    assert error.value.field == "locked_joints" and "left_wrist_roll_joint" in error.value.problem
+    assert error.value.field == "model.locked_joints" and "left_wrist_roll_joint" in error.value.problem

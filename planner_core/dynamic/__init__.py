@@ -2,16 +2,18 @@
 
     plan = plan_dynamic(kin_plan, robot, scene, options=None, progress=None, cancel=None)
 
-One shooting problem over the whole horizon (problem.py), solved with SolverBoxFDDP (solve.py) from
-the paper's static guess or an IK warm start (initial.py); the result is a DynamicPlan (result.py)
-whose report is measured on the output (extract.py). planner_core.verify_dynamic re-checks it
-independently. `options=None` means the robot's defaults, `DynamicOptions.for_robot(robot)` (the
-profile's `[dynamic_weights]` and `dynamic_locked_joints`). Joints in options.model.locked_joints are held
-at their standing value during the solve (locked.py); the plan is always on the robot's full model.
+One shooting problem over the whole horizon (nodes.py, layout.py, costs.py, contacts.py, collision.py,
+problem.py), solved with Crocoddyl's SolverBoxFDDP or SolverFDDP (solve.py) from an IK warm start or
+the paper's static guess (initial.py); the result is a DynamicPlan (result.py) whose report's figures
+are planner_core.motion_metrics' of its knots (extract.py), the values of planner_core.verify_dynamic's
+independent checks. `options=None` means the robot's defaults, `DynamicOptions.for_robot(robot)` (the
+profile's `[dynamic_weights]`, `dynamic_locked_joints` and `[dynamic_options]`). Joints in
+options.model.locked_joints are held at their standing value during the solve (locked.py); the plan is
+always on the robot's full model.
 
 Cancellation: `cancel` is a callable returning bool or an object with `is_set()` (threading.Event).
 It is polled after every solver iteration; a cancelled solve returns its last iterate with
-`plan.status == "cancelled"` (a time-limited one: "time_limit"), not an exception. Bad options raise
+`plan.status == DynamicStatus.CANCELLED` (a time-limited one: TIME_LIMIT), not an exception. Bad options raise
 SpecError; a crashing solver or a non-finite iterate raises SolverError.
 """
 
@@ -32,13 +34,12 @@ from .locked import full_joint_values, full_knots
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .layout import ProblemLayout, make_layout
 from .problem import build, rebuild
-from .result import ContactSpan, DynamicPlan, DynamicReport, FrameTracking
+from .result import ContactSpan, DynamicPlan, DynamicReport, DynamicStatus, FrameTracking
 from .solve import Progress, SolveOutcome, is_cancelled, run_solver, run_warmup, set_openmp_threads
 
-__all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "ContactSpan",
-           "FrameTracking", "DEFAULT_FRICTION"]
+__all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "DynamicReport", "DynamicStatus",
+           "ContactSpan", "FrameTracking", "DEFAULT_FRICTION"]
 
-_RANK = {"converged": 0, "max_iterations": 1, "stalled": 2, "time_limit": 3, "cancelled": 4}
 
 
 def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOptions, progress, cancel,
@@ -58,7 +59,7 @@ def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOpt
     full_solves = 0 if warmup else 1
     for _ in range(options.collision.rounds + (1 if warmup else 0)):
         remaining = options.solver.max_iterations - outcome.iterations
-        if outcome.status in ("cancelled", "time_limit") or remaining < 1:
+        if outcome.status in (DynamicStatus.CANCELLED, DynamicStatus.TIME_LIMIT) or remaining < 1:
             break
         merged = _pairs_near(layout, dp, outcome.xs, options) if options.collision.rounds > 0 else None
         if merged is None and full_solves > 0:
@@ -68,8 +69,8 @@ def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOpt
         outcome = outcome.then(run_solver(dp, outcome.xs, outcome.us, replace(options.solver, max_iterations=remaining), progress,
                                           cancel, deadline, offset + outcome.iterations))
         full_solves += 1
-    if full_solves == 0 and outcome.status in ("converged", "stalled"):   # the budget ended with the warm-up
-        outcome = replace(outcome, status="max_iterations")
+    if full_solves == 0 and outcome.status in (DynamicStatus.CONVERGED, DynamicStatus.STALLED):   # the budget ended with the warm-up
+        outcome = replace(outcome, status=DynamicStatus.MAX_ITERATIONS)
     return dp, outcome
 
 
@@ -86,7 +87,7 @@ def _pairs_near(layout: ProblemLayout, dp, xs, options: DynamicOptions) -> list 
 
 def _preference(outcome: SolveOutcome) -> tuple[int, float]:
     """Sort key of the outcomes: converged first, then the lower cost."""
-    return _RANK[outcome.status], outcome.cost if np.isfinite(outcome.cost) else np.inf
+    return list(DynamicStatus).index(outcome.status), outcome.cost if np.isfinite(outcome.cost) else np.inf
 
 
 def _solvers(options: DynamicOptions) -> tuple[str, ...]:
@@ -134,7 +135,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
             if chosen is None or _preference(outcomes[key]) < _preference(outcomes[chosen]):
                 chosen, dp = key, solved
             solved = None                            # not alive during the next build, unless kept as dp
-            if outcomes[key].status != "stalled":   # "auto": FDDP only where BoxFDDP stalled
+            if outcomes[key].status != DynamicStatus.STALLED:   # "auto": FDDP only where BoxFDDP stalled
                 break
     return _assemble(kin_plan, robot, planning, scene, options, dp, outcomes, chosen, build_seconds, shapes)
 
@@ -151,7 +152,7 @@ def _assemble(kin_plan, robot, planning, scene, options, dp, outcomes, chosen, b
     armature = full_joint_values(robot, planning, dp.model.armature[6:], options.model.armature)   # held joints: a = 0
     knots = PlanKnots(solution.t, q, v, tau, solution.forces, tuple(s.to_json_dict() for s in spans), armature)
     report = DynamicReport(
-        status=best.status, converged=best.status == "converged", iterations=best.iterations, cost=best.cost,
+        status=best.status, converged=best.status == DynamicStatus.CONVERGED, iterations=best.iterations, cost=best.cost,
         gap=best.gap, initial_guess=chosen[0], solver=chosen[1], warmup_iterations=best.warmup,
         guesses=MappingProxyType({f"{g}/{solver}": MappingProxyType({"status": o.status, "iterations": o.iterations,
                                                                      "cost": o.cost, "seconds": o.seconds})

@@ -19,7 +19,7 @@ import crocoddyl  # noqa: F401  (loads libcrocoddyl, which _distance links again
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET
+from ..frames import FEET
 
 try:
     from . import _distance

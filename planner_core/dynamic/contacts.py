@@ -14,7 +14,7 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET
+from ..frames import FEET
 from .costs import NodeContext
 
 

@@ -22,7 +22,7 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET, FRAMES
+from ..frames import FEET, FRAMES
 from . import _frames   # the stacked frame-position residual (compiled)
 from . import _stack    # residual costs summed as one, their Gauss-Newton Hessian one product (compiled)
 from .collision import distance_residual

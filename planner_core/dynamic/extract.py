@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import motion_metrics as metrics
-from ..sequence import FEET, FRAMES, HANDS
+from ..frames import FEET, FRAMES, HANDS
 from .result import ContactSpan, FrameTracking
 
 

@@ -15,8 +15,8 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET, FRAMES, HANDS
-from ..soles import sole_frames
+from ..frames import FEET, FRAMES, HANDS
+from ..robot.soles import sole_frames
 from ..collision_shapes import obstacle_shapes, robot_shapes
 from .nodes import Node, build_nodes
 from .options import DynamicOptions

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..sequence import FEET, HANDS
+from ..frames import FEET, HANDS
 
 
 def kept_joints(robot, planning) -> np.ndarray:

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import SpecError
-from ..sequence import FRAMES
+from ..frames import FRAMES
 from .options import DynamicOptions
 
 

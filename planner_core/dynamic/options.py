@@ -78,11 +78,22 @@ def validate(owner) -> None:
             raise SpecError(type(owner).__name__, item.name, problem)
 
 
+class Validated:
+    """Mixin of the option groups: every field is checked (validate) when made, then `check_more`."""
+
+    def __post_init__(self):
+        validate(self)
+        self.check_more()
+
+    def check_more(self) -> None:
+        """Checks beyond each field's range (relations, containers)."""
+
+
 WEIGHT = dict(low=0.0, high=1e12)   # every weight: non-negative (a negative one rewards what it penalises), finite
 
 
 @dataclass(frozen=True)
-class DynamicWeights:
+class DynamicWeights(Validated):
     """Cost weights: dimensionless multipliers of squared residuals in SI units; running costs are
     integrated (× the knot's dt), impulse and terminal costs are not."""
 
@@ -107,19 +118,15 @@ class DynamicWeights:
     terminal_posture: float = number(1e2, doc="the standing pose at the end (rad)", **WEIGHT)
     terminal_velocity: float = number(1e3, doc="standing still at the end (rad/s)", **WEIGHT)
 
-    def __post_init__(self):
-        validate(self)
-
 
 @dataclass(frozen=True)
-class Discretisation:
+class Discretisation(Validated):
     """Where the knots are."""
 
-    knots: tuple[int, ...] | None = field(default=None, metadata={"doc": "knots per segment (each >= 2); none: ceil(duration / dt) each"})
+    knots: tuple[int, ...] | None = field(default=None, metadata={"doc": "knots per segment, each in [2, 100000]; none: ceil(duration / dt) each"})
     dt: float = number(0.06, 0.0, 0.5, "s: knot spacing when knots is none", open_low=True)
 
-    def __post_init__(self):
-        validate(self)
+    def check_more(self) -> None:
         if self.knots is not None:
             if isinstance(self.knots, (str, bytes)) or not all(isinstance(k, int) and not isinstance(k, bool) for k in self.knots):
                 raise SpecError("Discretisation", "knots", f"expected a list of integers, got {self.knots!r}")
@@ -129,7 +136,7 @@ class Discretisation:
 
 
 @dataclass(frozen=True)
-class ContactOptions:
+class ContactOptions(Validated):
     """Contact models and the barriers on their forces."""
 
     friction: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}),
@@ -143,8 +150,7 @@ class ContactOptions:
     stiffness: float = number(44.0, 0.0, 1e5, "1/s²: Baumgarte position gain (stable iff stiffness·dt² < 4 - 2 damping·dt)")
     inverse_damping: float = number(0.0, 0.0, 1.0, "damping of the contact dynamics' J M⁻¹ Jᵀ (Crocoddyl's JMinvJt_damping)")
 
-    def __post_init__(self):
-        validate(self)
+    def check_more(self) -> None:
         friction = self.friction
         if not isinstance(friction, Mapping):
             raise SpecError("ContactOptions", "friction", f"expected a table of surface = μ, got {friction!r}")
@@ -159,7 +165,7 @@ class ContactOptions:
 
 
 @dataclass(frozen=True)
-class LimitOptions:
+class LimitOptions(Validated):
     """Joint and torque limits as the solve sees them."""
 
     joint_margin: float = number(0.08, 0.0, 0.5, "rad kept from each joint position limit (less where the standing pose is closer)")
@@ -167,12 +173,9 @@ class LimitOptions:
     torque_fraction: float = number(1.0, 0.0, 1.0, "fraction of the torque limits in the control box", open_low=True)
     torque_barrier_fraction: float = number(0.95, 0.0, 1.0, "fraction of those where the fddp solver's torque barrier acts", open_low=True)
 
-    def __post_init__(self):
-        validate(self)
-
 
 @dataclass(frozen=True)
-class CollisionOptions:
+class CollisionOptions(Validated):
     """Keeping the robot off the obstacles."""
 
     enabled: bool = flag(True, "coal-distance barriers between the robot's collision geometry and the obstacles")
@@ -182,29 +185,27 @@ class CollisionOptions:
     rounds: int = number(2, 0, 10, "times the pairs are re-chosen at a solution, continuing if that adds any", integer=True)
     samples: int = number(1, 0, 10, "configurations between two knots that get the barrier too", integer=True)
 
-    def __post_init__(self):
-        validate(self)
+    def check_more(self) -> None:
         if self.margin > self.activation:
             raise SpecError("CollisionOptions", "activation", f"{self.activation} m is below margin {self.margin} m: "
                                                                "pairs must get their barrier before it acts")
 
 
 @dataclass(frozen=True)
-class ModelOptions:
+class ModelOptions(Validated):
     """The robot model the solve uses."""
 
     locked_joints: tuple[str, ...] = field(default=(), metadata={"doc": "joints held at their standing value (profile: dynamic_locked_joints)"})
     armature: float = number(0.05, 0.0, 10.0, "kg·m²: least reflected rotor inertia of every actuated joint")
 
-    def __post_init__(self):
-        validate(self)
+    def check_more(self) -> None:
         if isinstance(self.locked_joints, (str, bytes)) or not all(isinstance(n, str) for n in self.locked_joints):
             raise SpecError("ModelOptions", "locked_joints", f"expected a list of joint names, got {self.locked_joints!r}")
         object.__setattr__(self, "locked_joints", tuple(self.locked_joints))
 
 
 @dataclass(frozen=True)
-class SolverOptions:
+class SolverOptions(Validated):
     """The solver, its guess, budget and stopping tests."""
 
     method: str = choice("auto", ("auto", "boxfddp", "fddp"), "boxfddp (torque box), fddp (torque barrier), auto: fddp where boxfddp stalls")
@@ -218,9 +219,6 @@ class SolverOptions:
     plateau_window: int = number(10, 0, 1000, "also stop when the cost fell by less than relative_stop × cost over this many iterations (0: off)", integer=True)
     warmup_scale: float = number(1e-3, 0.0, 1.0, "friction, CoP and contact-velocity weights × this in the first solve (1: no warm-up)", open_low=True)
     warmup_relative_stop: float = number(5e-2, 0.0, 1.0, "relative_stop of the warm-up", open_high=True)
-
-    def __post_init__(self):
-        validate(self)
 
 
 #: The groups of DynamicOptions: name -> class.

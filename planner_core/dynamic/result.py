@@ -14,6 +14,7 @@ and μ so that the verification needs nothing else.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
+from enum import StrEnum
 from types import MappingProxyType
 from typing import Mapping
 
@@ -22,6 +23,16 @@ import numpy as np
 from ..geometry import frozen_array
 
 JSON_VERSION = 1
+
+
+class DynamicStatus(StrEnum):
+    """How a solve ended, best first (plan_dynamic keeps the best of its solves)."""
+
+    CONVERGED = "converged"              # Crocoddyl's threshold or the relative stop at a feasible iterate
+    MAX_ITERATIONS = "max_iterations"    # the iteration budget is spent
+    STALLED = "stalled"                  # FDDP's regularisation reached its maximum before the budget
+    TIME_LIMIT = "time_limit"            # solver.time_limit_s passed
+    CANCELLED = "cancelled"              # the caller's cancel turned true
 
 
 @dataclass(frozen=True)
@@ -54,7 +65,8 @@ class FrameTracking:
 
 @dataclass(frozen=True)
 class DynamicReport:
-    """What the solve achieved, measured on its own output (verify_dynamic re-checks independently).
+    """What the solve achieved. The physical figures are planner_core.motion_metrics' of the plan's
+    knots, the values of planner_core.verify_dynamic's checks.
 
     Torque ratio: |tau| / limit. Friction violation: max over contact knots of
     max(0, |f_t| - μ f_n, -f_n) / (m g) (true circular cone). CoP violation: distance (m) of the
@@ -64,7 +76,7 @@ class DynamicReport:
     distance (m) at each segment's end between a contact frame and its Bézier target.
     """
 
-    status: str
+    status: DynamicStatus
     converged: bool
     iterations: int
     cost: float
@@ -104,27 +116,12 @@ class DynamicReport:
     @classmethod
     def from_json_dict(cls, data: Mapping) -> "DynamicReport":
         data = dict(data)
+        data["status"] = DynamicStatus(data["status"])
         data["guesses"] = MappingProxyType({k: MappingProxyType(dict(v)) for k, v in data["guesses"].items()})
         data["torque_ratio"] = MappingProxyType(dict(data["torque_ratio"]))
         data["tracking"] = MappingProxyType({k: FrameTracking(**v) for k, v in data["tracking"].items()})
         data["target_errors"] = tuple((int(j), str(f), float(e)) for j, f, e in data["target_errors"])
         return cls(**data)
-
-    def summary_rows(self) -> list[tuple[str, str]]:
-        return [
-            ("status", f"{self.status} ({self.iterations} it, {self.warmup_iterations} of them warm-up, "
-                       f"guess {self.initial_guess})"),
-            ("cost / gap", f"{self.cost:.4g} / {self.gap:.1e}"),
-            ("solve time", f"{self.solve_seconds:.2f} s (+{self.build_seconds:.2f} s build)"),
-            ("max |tau|/limit", f"{self.max_torque_ratio:.3f}"),
-            ("friction violation", f"{self.max_friction_violation:.2e}"),
-            ("CoP violation", f"{1000 * self.max_cop_violation_m:.2f} mm"),
-            ("joint-limit violation", f"{self.max_joint_limit_violation_rad:.2e} rad"),
-            ("max contact speed", f"{100 * self.max_contact_speed:.2f} cm/s"),
-            ("max target error", f"{100 * self.max_target_error:.2f} cm"),
-            ("min clearance", f"{100 * self.min_clearance_m:.2f} cm ({self.min_clearance_pair})"),
-            ("ends past obstacles on both feet", f"{self.ends_past_obstacles and self.ends_on_both_feet}"),
-        ]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,15 +143,12 @@ class DynamicPlan:
     options: Mapping = field(default_factory=dict)
 
     @property
-    def status(self) -> str:
+    def status(self) -> DynamicStatus:
         return self.report.status
 
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
-
-    def in_contact(self, frame: str, t: float, tol: float = 1e-9) -> bool:
-        return any(c.frame == frame and c.t0 - tol <= t <= c.t1 + tol for c in self.contacts)
 
     def to_json_dict(self) -> dict:
         return {

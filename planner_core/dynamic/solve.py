@@ -26,6 +26,7 @@ import numpy as np
 from ..errors import SolverError
 from . import _riccati   # Crocoddyl's FDDP solvers with the backward pass compiled for this CPU
 from .options import SolverOptions
+from .result import DynamicStatus
 
 #: Feasibility gap (Crocoddyl's ffeas) below which an iterate counts as dynamically feasible.
 FEASIBLE_GAP = 1e-9
@@ -53,7 +54,7 @@ _gomp = None
 
 
 class _Stop(Exception):
-    def __init__(self, reason: str):
+    def __init__(self, reason: DynamicStatus):
         super().__init__(reason)
         self.reason = reason
 
@@ -82,11 +83,11 @@ class _Monitor(crocoddyl.CallbackAbstract):
         if self.progress is not None:
             self.progress(*entry)
         if is_cancelled(self.cancel):
-            raise _Stop("cancelled")
+            raise _Stop(DynamicStatus.CANCELLED)
         if entry[2] <= FEASIBLE_GAP and self._stationary(float(solver.stop)):
-            raise _Stop("converged")
+            raise _Stop(DynamicStatus.CONVERGED)
         if time.perf_counter() > self.deadline:
-            raise _Stop("time_limit")
+            raise _Stop(DynamicStatus.TIME_LIMIT)
 
     def _stationary(self, expected: float) -> bool:
         """At a feasible iterate: the expected improvement, or the cost's fall over the last `window`
@@ -103,7 +104,7 @@ class _Monitor(crocoddyl.CallbackAbstract):
 
 @dataclass(frozen=True, eq=False)
 class SolveOutcome:
-    status: str          # converged | max_iterations | stalled | time_limit | cancelled
+    status: DynamicStatus
     xs: list
     us: list
     iterations: int
@@ -144,12 +145,13 @@ def run_solver(dp, xs0, us0, options: SolverOptions, progress: Progress | None =
     solver.setCallbacks([monitor])
     status = None
     if is_cancelled(cancel):
-        return SolveOutcome("cancelled", list(xs0), list(us0), 0, float("nan"), float("nan"), (), 0.0)
+        return SolveOutcome(DynamicStatus.CANCELLED, list(xs0), list(us0), 0, float("nan"), float("nan"), (), 0.0)
     try:
         converged = solver.solve(list(xs0), list(us0), int(options.max_iterations), False, 1e-9)
         # Crocoddyl's solve returns False both at the iteration budget and when the regularisation
         # reaches its maximum (no descent direction found): the latter is a stall
-        status = "converged" if converged else ("max_iterations" if solver.iter + 1 >= options.max_iterations else "stalled")
+        status = (DynamicStatus.CONVERGED if converged else DynamicStatus.MAX_ITERATIONS
+                  if solver.iter + 1 >= options.max_iterations else DynamicStatus.STALLED)
         xs, us = [x.copy() for x in solver.xs], [u.copy() for u in solver.us]
         cost, gap = float(solver.cost), float(solver.ffeas)
     except _Stop as stop:

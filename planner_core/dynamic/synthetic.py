@@ -17,10 +17,8 @@ import numpy as np
 
 from ..kinematic.result import BezierPiece, FrameTrajectory, KinematicPlan
 from ..scene import Scene
-from ..sequence import FEET, FOOT_OF, FRAMES, parse_sequence, plan_targets
-
-DEGREE = 5
-
+from ..frames import FEET, FOOT_OF, FRAMES
+from ..sequence import parse_sequence, plan_targets
 
 def smooth_step_points(p0: np.ndarray, p1: np.ndarray, lift: np.ndarray | None = None) -> np.ndarray:
     """Degree-5 control points from p0 to p1 with zero end velocity/acceleration, raised by `lift`."""
@@ -78,7 +76,6 @@ def step_sequence_toml(robot, scene: Scene, step: float = 0.15, durations=(0.8, 
 
     over_stance = torso + np.array([0.02, 0.8 * (start[other][1] - torso[1]), -0.01])
     stepped = sole[foot] + np.array([step, 0.0, 0.0])
-    centred = torso + np.array([0.5 * step, 0.0, -0.01])
     over_new = torso + np.array([step, 0.8 * (start[foot][1] - torso[1]), -0.01])
     other_stepped = sole[other] + np.array([step, 0.0, 0.0])
     final = torso + np.array([step, 0.0, 0.0])

@@ -102,7 +102,7 @@ class Robot:
         unknown = [name for name in names if name not in self.joint_names]
         if unknown:
             close = difflib.get_close_matches(unknown[0], self.joint_names, n=5, cutoff=0.4)
-            raise SpecError("DynamicOptions", "locked_joints",
+            raise SpecError("DynamicOptions", "model.locked_joints",
                             f"{unknown[0]!r} is not a joint of {self.name} (closest: {', '.join(close) or 'none'})")
         locked = set(names)
         keep = np.array([i for i, name in enumerate(self.joint_names) if name not in locked], dtype=int)

@@ -6,7 +6,7 @@ Profile fields (documented in docs/formats.md; robots/*.toml are commented examp
       $MCPLAN_ROBOT_PATH, then the profile's folder), package_dirs = [...] (relative to the URDF's folder)
   locked_joints = [names or shell patterns]   joints fixed at their standing value
   dynamic_locked_joints = [names or patterns]  joints the dynamic stage alone holds at their standing
-      value (DynamicOptions.locked_joints): the kinematic stage and the plan keep them
+      value (DynamicOptions.model.locked_joints): the kinematic stage and the plan keep them
   [extra_frames.NAME] parent = FRAME, xyz = [m], rpy = [rad]   fixed frames added to the model
   [frames] T, LF, RF, LK, RK, LH, RH = model frame names (feet and knees at joint origins)
   [standing] joints = {joint = rad}           the rest take 0; soles and torso are checked level
@@ -15,8 +15,8 @@ Profile fields (documented in docs/formats.md; robots/*.toml are commented examp
   [reach] samples, planes, seed               see planner_core.reach
   [dynamic_weights] NAME = value              this robot's dynamic-stage cost weights (names of
       planner_core.dynamic.options.DynamicWeights; the rest keep their defaults)
-  [dynamic_options] NAME = value              this robot's other dynamic-stage defaults (fields of
-      planner_core.dynamic.options.DynamicOptions but weights and locked_joints, which have the keys above)
+  [dynamic_options] GROUP.NAME = value        this robot's other dynamic-stage defaults (DynamicOptions'
+      group.field names, e.g. collision.margin, but weights and locked joints, which have the keys above)
 """
 
 from __future__ import annotations

@@ -80,6 +80,28 @@ def sole_joint(model: pin.Model, joint_id: int) -> int:
     return joint_id
 
 
+class SoleFrame(NamedTuple):
+    """Where a foot's sole is on the moving robot: fixed in the body that carries it."""
+
+    joint: int            # sole_joint of the foot frame's joint
+    placement: pin.SE3    # the sole frame in that joint's frame: at the sole centre, world axes at q0
+
+
+def sole_frames(robot, model: pin.Model) -> dict[str, SoleFrame]:
+    """Per foot, its SoleFrame on `model` (the robot's model or a copy with the same joints): the sole
+    centre is the foot frame + robot.sole_offset at the standing pose q0."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.asarray(robot.q0, dtype=float))
+    out = {}
+    for foot in FEET:
+        fid = robot.frame_ids[foot]
+        joint = sole_joint(model, model.frames[fid].parentJoint)
+        centre = data.oMf[fid].translation + np.asarray(robot.sole_offset[foot])
+        oMi = data.oMi[joint]
+        out[foot] = SoleFrame(joint, pin.SE3(oMi.rotation.T, oMi.rotation.T @ (centre - oMi.translation)))
+    return out
+
+
 def _sole_patch(where: Fields, model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel,
                 data: pin.Data, frame_id: int, foot: str) -> SolePatch:
     """The sole patch of foot `foot` (frame `frame_id`) at the placements in `data`."""
