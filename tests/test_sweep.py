@@ -208,3 +208,37 @@ def test_command_killed_mid_sweep_resumes_without_duplicates(six, tmp_path):
     assert f"({len(before)} already done, {6 - len(before)} run" in done.stdout
     assert comparable(read_results(out).to_pylist(), spec) == comparable(reference, spec)
     shutil.rmtree(out)
+
+
+def test_workbench_opens_a_results_folder_and_loads_a_point(six):
+    """The Sweep tab lists the folder's points; picking one loads its scene and sequence and
+    re-plans it to the curves of its plan file."""
+    viser = pytest.importorskip("viser")
+    from workbench.app import build_app
+    from workbench.session import Session
+
+    _, out, rows = six
+    session = Session.open(str(REPO / "environments" / "sequences" / "g1_knee_knocker.seq.toml"))
+    server = viser.ViserServer(host="127.0.0.1", port=0)
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    try:
+        session.wait_for(0, 60.0)
+        panel = wb.sweep_panel
+        panel.folder.value = str(out)
+        for callback in list(panel.open_button._impl.update_cb):
+            callback(None)
+        labels = list(panel.points.options)[1:]
+        assert [label.split(" · ")[0] for label in labels] == [row["point"] for row in rows]
+        assert labels[4].endswith("· feasible") and labels[2].endswith("· kinematic: LF: no collision-free region path")
+        panel.points.value = labels[4]
+        for callback in list(panel.points._impl.update_cb):
+            callback(None)
+        session.wait_for(session.generation, 60.0)
+        assert session.result.ok
+        assert session.scene.obstacles[0].vertices[:, 2].max() == pytest.approx(rows[4]["sill_height"])
+        stored = read_plan_document(out / rows[4]["plan"])["kinematic"]["frames"]["LF"]
+        pieces = session.result.plan.trajectories["LF"].pieces
+        np.testing.assert_array_equal(pieces[-1].control_points, np.array(stored[-1]["control_points"]))
+    finally:
+        wb.close()
+        server.stop()

@@ -30,6 +30,7 @@ from planner_core.ik import FrameFollower, guide_configuration
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
 from .session import PlanResult, Session, packaged_sequences
+from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
@@ -75,6 +76,7 @@ class Workbench:
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs)
+        self.sweep_panel = SweepPanel(self, tabs)
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())

@@ -77,30 +77,47 @@ def write_map(path: Path, parameters: list[str], rows: list[dict], outcomes: lis
     for panel in list(panels.flat)[len(pairs):]:
         panel.set_visible(False)
     handles = [plt.Line2D([], [], marker="s", linestyle="", markersize=10, color=c, label=name) for name, c in colours.items()]
-    figure.legend(handles=handles, loc="lower center", ncol=1 if len(handles) > 3 else len(handles), fontsize=8, frameon=False)
-    figure.tight_layout(rect=(0, 0.06 + 0.035 * len(handles) / max(1, columns), 1, 1))
+    figure.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
+    figure.tight_layout(rect=(0, min(0.5, 0.045 * len(handles) / lines), 1, 1))
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return path
 
 
 def draw_pair(panel, x_name: str, y_name: str | None, rows: list[dict], outcomes: list[str], colours: dict) -> None:
-    """One panel: a square per distinct (x, y), coloured by the most common outcome there."""
+    """One panel: a cell per distinct (x, y), coloured by the most common outcome there; rectangles
+    filling the grid when the values form one, dots otherwise (random designs)."""
+    from matplotlib.patches import Rectangle
+
     xs, x_labels = axis([row[x_name] for row in rows])
     ys, y_labels = axis([row[y_name] for row in rows]) if y_name else ([0.0] * len(rows), None)
     cells = collections.defaultdict(list)
     for x, y, name in zip(xs, ys, outcomes):
         cells[(x, y)].append(name)
+    grid_x, grid_y = sorted(set(xs)), sorted(set(ys))
+    grid = len(cells) == len(grid_x) * len(grid_y)
+    width = min((b - a for a, b in zip(grid_x, grid_x[1:])), default=1.0)
+    height = min((b - a for a, b in zip(grid_y, grid_y[1:])), default=1.0)
     for (x, y), names in cells.items():
         common = collections.Counter(names).most_common(1)[0][0]
-        panel.scatter([x], [y], marker="s", s=260, color=colours[common], edgecolors="white")
+        if grid:
+            panel.add_patch(Rectangle((x - width / 2, y - height / 2), width, height, color=colours[common], ec="white"))
+        else:
+            panel.scatter([x], [y], s=40, color=colours[common], edgecolors="white")
         if len(names) > 1:
-            panel.annotate(f"{names.count('feasible')}/{len(names)}", (x, y), ha="center", va="center", fontsize=6)
+            panel.annotate(f"{names.count('feasible')}/{len(names)}", (x, y), ha="center", va="center", fontsize=7)
+    if grid:
+        panel.set_xlim(grid_x[0] - width / 2, grid_x[-1] + width / 2)
+        panel.set_ylim(grid_y[0] - height / 2, grid_y[-1] + height / 2)
+        if len(grid_x) <= 12:
+            panel.set_xticks(grid_x, [f"{v:.3g}" for v in grid_x] if not x_labels else x_labels)
+        if len(grid_y) <= 12 and y_name:
+            panel.set_yticks(grid_y, [f"{v:.3g}" for v in grid_y] if not y_labels else y_labels)
     panel.set_xlabel(x_name)
     panel.set_ylabel(y_name or "")
-    if x_labels:
+    if x_labels and not grid:
         panel.set_xticks(range(len(x_labels)), x_labels)
-    if y_labels:
+    if y_labels and not grid:
         panel.set_yticks(range(len(y_labels)), y_labels)
     if not y_name:
         panel.set_yticks([])

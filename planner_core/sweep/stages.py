@@ -151,14 +151,14 @@ def failure(error: BaseException) -> StageOutcome:
     if isinstance(error, SolverError):
         return StageOutcome("solver_failure", f"{error.stage}: {error.status}", str(error))
     if isinstance(error, SpecError):
-        return StageOutcome("invalid", f"invalid {error.field}", str(error))
+        return StageOutcome("invalid", strip_numbers(error.problem), str(error))
     tail = "".join(traceback.format_exception(error)[-3:]).strip()
     return StageOutcome("error", type(error).__name__, tail)
 
 
 def strip_numbers(text: str) -> str:
-    """A violation's family without the coordinates some carry (so that points group by it)."""
-    return re.sub(r"\s+(from|to)?\s*\[[^\]]*\]", "", text).strip()
+    """A message without the coordinates it may carry (so that points group by it)."""
+    return re.sub(r"\s+(from|to|at)?\s*\[[^\]]*\]", "", text).strip()
 
 
 def run_stage(stage: Stage, context: Context, products: Mapping) -> StageOutcome:

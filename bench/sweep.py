@@ -1,0 +1,154 @@
+"""Sweep benchmark: points per minute with 1 and 2 workers, and a dynamic sweep against single runs.
+
+    python bench/sweep.py [--rounds 2] [--out /tmp/mcplan-sweep-bench]      # the 10 × 5 kinematic sweep
+    python bench/sweep.py --dynamic                                        # the 6-point dynamic sweep
+
+Kinematic: environments/sweeps/g1_knee_knocker.sweep.toml (sill height 0.30-0.50 m × opening width
+0.45-0.85 m, 50 points), run from scratch into a fresh folder with 1 worker, then 2 workers,
+alternately `rounds` times, on one local Ray started first (its start-up, ~4 s, is not counted; each
+run's workers load G1 themselves, which is). Prints each run's wall time and points per minute,
+the median ratio 2 workers / 1, whether every run's rows are identical (wall times and worker
+aside), the load average, the per-point plan time inside the workers against a cold `mcplan plan`
+of one point in a fresh process, and writes the map of the last run (`mcplan sweep-report`).
+
+Dynamic: environments/sweeps/g1_knee_knocker_dynamic.sweep.toml (6 points) on 2 workers × 1 thread,
+then each point planned alone here (plan_kinematic, plan_dynamic with the point's options at the
+default threads, verify_dynamic): statuses and iteration counts side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from planner_core.sweep import load_sweep  # noqa: E402
+from planner_core.sweep.report import write_report  # noqa: E402
+from planner_core.sweep.results import read_results, timing_columns  # noqa: E402
+from planner_core.sweep.runner import ray_session, run_sweep  # noqa: E402
+
+SWEEPS = ROOT / "environments" / "sweeps"
+
+
+def comparable(out: Path, spec) -> list[dict]:
+    skip = set(timing_columns(spec))
+    return [{k: v for k, v in row.items() if k not in skip} for row in read_results(out).to_pylist()]
+
+
+def cold_plan_seconds(sequence: Path) -> float:
+    """Wall time of `mcplan plan` on one point's files in a fresh process (imports, G1, plan, checks)."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "workbench.cli", "plan", str(sequence)], cwd=ROOT, capture_output=True, check=False)
+    return time.perf_counter() - started
+
+
+def bench_kinematic(rounds: int, out: Path) -> dict:
+    spec = load_sweep(SWEEPS / "g1_knee_knocker.sweep.toml")
+    runs, reference, identical = [], None, True
+    load_before = os.getloadavg()
+    with ray_session(None, 2):
+        for r in range(rounds):
+            for workers in (1, 2):
+                folder = out / f"kinematic-{workers}w-{r}"
+                shutil.rmtree(folder, ignore_errors=True)
+                started = time.perf_counter()
+                run = run_sweep(spec, folder, workers=workers, progress=False)
+                wall = time.perf_counter() - started
+                rows = comparable(folder, spec)
+                reference = reference or rows
+                identical &= rows == reference
+                runs.append({"workers": workers, "threads": run.threads, "points": run.ran, "wall_s": round(wall, 2),
+                             "points_per_min": round(60.0 * run.ran / wall, 1), "load": round(os.getloadavg()[0], 2)})
+                print(json.dumps(runs[-1]), flush=True)
+    last = out / f"kinematic-2w-{rounds - 1}"
+    write_report(last)
+    table = read_results(last).to_pylist()
+    ratios = [b["points_per_min"] / a["points_per_min"] for a, b in zip(runs[::2], runs[1::2])]
+    feasible = next(row for row in table if row["kinematic.status"] == "feasible")
+    cold = [cold_plan_seconds(last / "points" / feasible["point"] / "sequence.seq.toml") for _ in range(3)]
+    statuses: dict = {}
+    for row in table:
+        key = row["kinematic.status"] if row["kinematic.status"] == "feasible" else row["kinematic.reason"]
+        statuses[key] = statuses.get(key, 0) + 1
+    return {
+        "runs": runs, "ratio_2_over_1": [round(x, 2) for x in ratios], "median_ratio": round(statistics.median(ratios), 2),
+        "rows_identical": identical, "outcomes": statuses, "load_before": [round(x, 2) for x in load_before],
+        "worker_point_s_median": round(statistics.median(row["kinematic.seconds"] for row in table), 3),
+        "cold_mcplan_plan_s_median": round(statistics.median(cold), 2), "map": str(last / "feasibility.png"),
+    }
+
+
+def single_dynamic(folder: Path, dynamic_settings) -> dict:
+    """One point planned alone, in this process, with the default thread count."""
+    from planner_core.dynamic import DynamicOptions, plan_dynamic
+    from planner_core.errors import PlannerError
+    from planner_core.kinematic import plan_kinematic
+    from planner_core.robot import load_robot
+    from planner_core.scene import load_scene
+    from planner_core.sequence import load_sequence
+    from planner_core.sweep.points import apply_dynamic
+    from planner_core.verify_dynamic import contact_targets, verify_dynamic
+
+    scene = load_scene(folder / "environment.toml")
+    robot = load_robot("g1")
+    sequence = load_sequence(folder / "sequence.seq.toml", scene, robot)
+    try:
+        kinematic = plan_kinematic(scene, robot, sequence)
+    except PlannerError as error:
+        return {"status": f"kinematic {type(error).__name__}"}
+    plan = plan_dynamic(kinematic, robot, scene, options=apply_dynamic(DynamicOptions.for_robot(robot), dynamic_settings))
+    if plan.report.status != "converged":
+        return {"status": "solver_failure", "iterations": plan.report.iterations}
+    report = verify_dynamic(plan, robot, scene, targets=contact_targets(kinematic))
+    return {"status": "feasible" if report.passed else "check_failed", "iterations": plan.report.iterations,
+            "failed": [f"{c.name} {c.frame}".strip() for c in report.failed]}
+
+
+def bench_dynamic(out: Path) -> dict:
+    from planner_core.sweep.points import build_inputs, design_points
+
+    spec = load_sweep(SWEEPS / "g1_knee_knocker_dynamic.sweep.toml")
+    folder = out / "dynamic"
+    shutil.rmtree(folder, ignore_errors=True)
+    started = time.perf_counter()
+    run = run_sweep(spec, folder, workers=2, progress=False)
+    wall = time.perf_counter() - started
+    rows = read_results(folder).to_pylist()
+    points = {p.id: build_inputs(spec, p, folder.resolve(), {}) for p in design_points(spec)}
+    compared = []
+    for row in rows:
+        alone = single_dynamic(folder / "points" / row["point"], points[row["point"]].dynamic)
+        sweep_status = row["dynamic.status"] if row["kinematic.status"] == "feasible" else f"kinematic {row['kinematic.status']}"
+        compared.append({"point": row["point"], **{p.name: row[p.name] for p in spec.parameters},
+                         "sweep": sweep_status, "sweep_reason": row["dynamic.reason"],
+                         "sweep_iterations": row.get("dynamic.iterations"), "alone": alone["status"],
+                         "alone_iterations": alone.get("iterations"), "alone_failed": alone.get("failed", [])})
+        print(json.dumps(compared[-1]), flush=True)
+    write_report(folder)
+    return {"wall_s": round(wall, 1), "workers": run.workers, "threads": run.threads, "points": compared,
+            "statuses_match": all(c["sweep"] == c["alone"] for c in compared), "load": round(os.getloadavg()[0], 2)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rounds", type=int, default=2, help="1-worker/2-worker pairs of the kinematic sweep")
+    parser.add_argument("--dynamic", action="store_true", help="run the dynamic 6-point sweep instead")
+    parser.add_argument("--out", default="/tmp/mcplan-sweep-bench", help="where the results folders go")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = bench_dynamic(out) if args.dynamic else bench_kinematic(args.rounds, out)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
