@@ -31,6 +31,7 @@ from .jobs import ACTIVE, DEFAULT_TARGET, DynamicJob, JobRequest, JobState, JobS
 from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .session import PlanResult, Session
+from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
@@ -65,6 +66,7 @@ class Workbench:
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs, workspace or Workspace.at())
+        self.sweep_panel = SweepPanel(self, tabs)
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())

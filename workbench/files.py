@@ -93,6 +93,22 @@ class Workspace:
             raise SpecError(name, "<file>", f"larger than {MAX_OPEN_BYTES >> 10} kB")
         return real
 
+    def for_folder(self, name: str) -> Path:
+        """The real path of a folder inside the work folder that the workbench may read (a sweep's
+        results)."""
+        text = str(name).strip()
+        if not text or len(text) > MAX_NAME_CHARS or "\x00" in text:
+            raise SpecError(text[:80] or "<folder name>", "<folder>", "not a usable folder name")
+        named = Path(text) if Path(text).is_absolute() else self.workdir / text
+        real = Path(os.path.realpath(named))
+        if not _inside(real, self.workdir):
+            raise SpecError(text, "<folder>", f"outside the work folder {self.workdir}")
+        if any(part.startswith(".") for part in real.relative_to(self.workdir).parts):
+            raise SpecError(text, "<folder>", "hidden files and folders are not used")
+        if not real.is_dir():
+            raise SpecError(text, "<folder>", "not a folder")
+        return real
+
     def check_reference(self, reference: str, where: str, field: str) -> None:
         """A robot or environment a sequence names by path must lie where the workbench may read."""
         if reference.endswith(".toml") or "/" in reference:
