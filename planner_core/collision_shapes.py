@@ -24,7 +24,7 @@ class RobotShape:
     joint: int
     placement: pin.SE3          # geometry frame in its joint frame
     shape: object               # coal.CollisionGeometry (Convex, Box, Sphere, Cylinder, ...)
-    from_visual: bool
+    from_visual: bool = False   # a visual mesh's hull (robot.collision_geometry), not the URDF's collision
 
 
 def _convex(geometry):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from planner_core.errors import PlannerError
 
@@ -38,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     plan.set_defaults(handler=run_plan)
 
-    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails")
+    check = commands.add_parser("check", help="verify a plan JSON independently; exit 1 when a check fails, "
+                                              "2 when the file is unusable")
     check.add_argument("plan", help="plan JSON written by `mcplan plan` or the workbench")
     check.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     check.set_defaults(handler=run_check)
@@ -60,52 +60,34 @@ def run_serve(args: argparse.Namespace) -> int:
 def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
           host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None,
           workdir: str | None = None, token: bool = True) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`
-    (127.0.0.1 by default); only pages of its own origin holding the printed URL's token connect
-    (workbench.security; none needed with `token=False`). Files open and save in `workdir`
-    (default: the current directory)."""
+    """Run the workbench until Ctrl-C or SIGTERM. `sequence` is a packaged name or a path; with only
+    robot/env a standing one-segment sequence is started (Session.open). Binds `host`; only pages of
+    its own origin holding the printed URL's token connect (workbench.security; no token needed with
+    `token=False`). Files open and save in `workdir` (default: the current directory)."""
     from .app import build_app
     from .files import Workspace
+    from .lifetime import serve_until_stopped
     from .security import new_token, start_server
     from .session import Session
 
     workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
-    server = running.server
-    workbench = build_app(server, session, workspace=workspace)
+    workbench = build_app(running.server, session, workspace=workspace)
     print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
           f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
-
-
-def load_inputs(sequence_path: str, robot_path: str | None):
-    """Scene, robot and validated sequence of a sequence file."""
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import load_sequence, parse_sequence
-
-    parsed = parse_sequence(sequence_path)
-    scene = load_scene(parsed.environment)
-    robot = load_robot(parsed.robot, search_path=robot_path)
-    return scene, robot, load_sequence(sequence_path, scene, robot)
+    serve_until_stopped(workbench, running.server)
 
 
 def run_plan(args: argparse.Namespace) -> int:
+    from planner_core.inputs import read_inputs
     from planner_core.kinematic import plan_kinematic
     from planner_core.plan_io import write_plan
     from planner_core.reach import reach_polytopes
     from planner_core.verify import verify_kinematic
 
-    scene, robot, sequence = load_inputs(args.sequence, args.robot_path)
+    inputs = read_inputs(args.sequence, args.robot_path)
+    scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
     plan = plan_kinematic(scene, robot, sequence)
     print(stage_table(plan))
     reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
@@ -148,28 +130,14 @@ def stage_table(plan) -> str:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from planner_core.plan_io import kinematic_plan_from_dict, read_plan_document
-    from planner_core.reach import reach_polytopes
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import sequence_from_table
-    from planner_core.verify import verify_kinematic
+    """Exit 0 when every check passes, 1 when one fails, 2 (from main) when the file is unusable."""
+    from planner_core.check_plan import check_plan_file
 
-    document = read_plan_document(args.plan)
-    sequence = sequence_from_table(document["sequence"], args.plan)
-    scene = load_scene(sequence.environment)
-    robot = load_robot(sequence.robot, search_path=args.robot_path)
-    plan = kinematic_plan_from_dict(document, args.plan, scene, robot)
-    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
-    if "dynamic" in document:
-        from planner_core.verify_dynamic import contact_targets, verify_dynamic
-
-        reports.append(("dynamic", verify_dynamic(document["dynamic"], robot, scene, targets=contact_targets(plan))))
-    for stage, report in reports:
+    result = check_plan_file(args.plan, args.robot_path)
+    for stage, report in result.reports:
         print(f"{stage} plan:\n{report.table()}")
-    failed = sum(len(report.failed) for _, report in reports)
-    print("PASS" if not failed else f"FAIL: {failed} checks failed")
-    return 0 if not failed else 1
+    print("PASS" if not result.failed else f"FAIL: {result.failed} checks failed")
+    return 0 if not result.failed else 1
 
 
 def run_reach(args: argparse.Namespace) -> int:

@@ -84,7 +84,7 @@ class Editor:
             self.delete_seed_button.on_click(lambda _: self.on_delete_seed())
             self.seed_status = gui.add_markdown("No extra seeds.")
         with tabs.add_tab("Files"):
-            self.files = FilesPanel(wb, self, workspace)
+            self.files = FilesPanel(wb, workspace, self.reset_selection)
         self.sync()
 
     # -- helpers ------------------------------------------------------------------------------
