@@ -63,6 +63,14 @@ def _visual_hulls(robot):
     return out
 
 
+def _distances(shape, placement: pin.SE3, obstacles) -> list[tuple[str, float]]:
+    """(obstacle name, coal's signed distance (m)) from `shape` at world `placement` to each obstacle."""
+    request, identity = coal.DistanceRequest(), coal.Transform3s()
+    transform = coal.Transform3s(placement.rotation, placement.translation)
+    return [(name, float(coal.distance(shape, transform, obstacle, identity, request, coal.DistanceResult())))
+            for name, obstacle in obstacles]
+
+
 def _contacts_at(spans, scene, time):
     """{frame: (span, Surface)} of the contacts active at `time`."""
     out = {}
@@ -93,8 +101,6 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
                    clearance_margin: float = CLEARANCE_MARGIN) -> list[Check]:
     """The checks of the module docstring (none without obstacles but the patch checks)."""
     data = model.createData()
-    request, result = coal.DistanceRequest(), coal.DistanceResult()
-    identity = coal.Transform3s()
     obstacles = obstacle_shapes(scene)
     floors = [s for s in scene.surfaces if surface_obstacle(scene, s) is None]
     collision = [(s.joint, s.placement, s.shape, s.name) for s in robot_shapes(robot)]
@@ -111,10 +117,7 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
         k = int(np.argmin(np.abs(t - time)))
         for joint, placement, shape, name in collision:
             M = data.oMi[joint] * placement
-            transform = coal.Transform3s(M.rotation, M.translation)
-            for index, (obstacle_name, obstacle) in enumerate(obstacles):
-                result.clear()
-                d = float(coal.distance(shape, transform, obstacle, identity, request, result))
+            for index, (obstacle_name, d) in enumerate(_distances(shape, M, obstacles)):
                 if (joint, index) in touching:
                     if -d > contact_depth:
                         contact_depth, contact_at = -d, f"{name}/{obstacle_name} at t={time:.3f} s"
@@ -123,10 +126,7 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
         gaps = {h: math.inf for h in ("LH", "RH")}
         for joint, placement, shape, name in visual:
             M = data.oMi[joint] * placement
-            transform = coal.Transform3s(M.rotation, M.translation)
-            for index, (obstacle_name, obstacle) in enumerate(obstacles):
-                result.clear()
-                d = float(coal.distance(shape, transform, obstacle, identity, request, result))
+            for index, (obstacle_name, d) in enumerate(_distances(shape, M, obstacles)):
                 if -d > visual_depth:
                     visual_depth, visual_at = -d, f"{name}/{obstacle_name} at t={time:.3f} s"
                 for hand, surface in contacts.items():
