@@ -1,7 +1,7 @@
 """Which free-space search should place the automatic IRIS seeds: the voxel-grid Dijkstra of
 planner_core.free_space, or OMPL's RRTConnect (PyPI `ompl`, not a dependency of mcplan)?
 
-    pip install --target DIR ompl==2.0.1 && PYTHONPATH=DIR python -m bench.cover_search [--runs 5]
+    pip install --target DIR ompl==2.0.1 && PYTHONPATH=DIR python -m bench.cover_search [--runs 5] [--door NAME ...]
 
 On every door of bench/doors.py (G1, no seeds), the whole G1 crossing is planned with each search
 plugged into the cover (`regions.free_path`): success, automatic seeds placed, the cover's time
@@ -130,13 +130,14 @@ def disconnected(folder: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--door", nargs="+", default=None, help="only these doors (e.g. door_s35_w65_h175)")
     args = parser.parse_args()
     robot = load_robot("g1")
     reach_polytopes(robot)
     searches = {"grid": lambda scene, r, a, b, run: free_path(scene, r, a, b), "rrtconnect": ompl_path}
     doors = {}
     with tempfile.TemporaryDirectory() as folder:
-        for door in family():
+        for door in (d for d in family() if not args.door or d.name in args.door):
             path = write_door(door, Path(folder))
             doors[door.name] = {name: plan_with(search, path, robot, args.runs) for name, search in searches.items()}
         write_door(Door(sill=1.77, width=0.764, header=1.85), Path(folder))
