@@ -8,6 +8,7 @@ import time
 
 from planner_core.errors import PlannerError
 
+from .simulate_command import add_simulate_command
 from .sweep_commands import add_sweep_commands
 
 DEFAULT_HOST = "127.0.0.1"
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     reach.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     reach.set_defaults(handler=run_reach)
     add_sweep_commands(commands)
+    add_simulate_command(commands)
     return parser
 
 

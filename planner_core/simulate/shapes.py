@@ -1,0 +1,125 @@
+"""The robot's collision shapes for the physics engine, from the Robot's geometry models.
+
+Every link keeps the collision geometry of the robot's collision model (`Robot.collision_model`), so
+that geometry added there (a profile's own collision shapes) flows into the simulation unchanged.
+A link whose collision geometry is missing or only a token (point-contact spheres smaller than
+TOKEN_SPHERE_RADIUS: G1's feet are four 5 mm spheres) takes the convex hulls of its visual meshes
+instead (`collision_from_visual`). Today that is G1's hands, feet, pelvis and waist links, and every
+Valkyrie link but the feet; ergoCub has collision geometry on every link.
+
+Shapes are expressed in the frame of the Pinocchio joint that carries them (`joint`), metres.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+import trimesh
+
+from ..errors import SpecError
+
+#: Collision spheres below this radius (m) mark contact points, not a link's shape.
+TOKEN_SPHERE_RADIUS = 0.01
+#: Largest vertex count of a convex hull given to the physics engine (its support searches scale with it).
+MAX_HULL_VERTICES = 200
+
+
+@dataclass(frozen=True, eq=False)
+class SimShape:
+    """One collision shape: `kind` box (size = half sides), sphere (radius), cylinder or capsule
+    (radius, half length along z), or mesh (a convex hull: `vertices` k×3, `faces` m×3). `placement`
+    is the shape's pose in its joint's frame; `source` says where it came from."""
+
+    name: str
+    link: str
+    joint: int
+    placement: pin.SE3
+    kind: str
+    size: np.ndarray
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    source: str = "collision"
+
+
+def convex_hull(points: np.ndarray, max_vertices: int = MAX_HULL_VERTICES) -> trimesh.Trimesh:
+    """Convex hull of `points` (k×3) with at most `max_vertices` vertices: where the full hull has
+    more, the hull of `max_vertices` of its vertices chosen by farthest-point sampling (from the one
+    farthest from the centroid), which lies inside the full hull."""
+    hull = trimesh.Trimesh(vertices=np.asarray(points, dtype=float)).convex_hull
+    vertices = np.asarray(hull.vertices)
+    if len(vertices) <= max_vertices:
+        return hull
+    chosen = [int(np.argmax(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1)))]
+    distance = np.linalg.norm(vertices - vertices[chosen[0]], axis=1)
+    for _ in range(max_vertices - 1):
+        chosen.append(int(np.argmax(distance)))
+        distance = np.minimum(distance, np.linalg.norm(vertices - vertices[chosen[-1]], axis=1))
+    return trimesh.Trimesh(vertices=vertices[chosen]).convex_hull
+
+
+def collision_from_visual(item: pin.GeometryObject, max_vertices: int = MAX_HULL_VERTICES) -> trimesh.Trimesh:
+    """The convex hull of one visual geometry object, in its own frame (scaled, m)."""
+    if isinstance(item.geometry, coal.Box):
+        half = np.asarray(item.geometry.halfSide)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        return trimesh.Trimesh(vertices=corners).convex_hull
+    if not item.meshPath or not os.path.isfile(item.meshPath):
+        raise SpecError(item.name, "meshPath", f"visual mesh not found: {item.meshPath!r}")
+    mesh = trimesh.load(item.meshPath, force="mesh")
+    return convex_hull(np.asarray(mesh.vertices) * np.asarray(item.meshScale), max_vertices)
+
+
+def _is_token(items: list[pin.GeometryObject]) -> bool:
+    return all(isinstance(i.geometry, coal.Sphere) and i.geometry.radius < TOKEN_SPHERE_RADIUS for i in items)
+
+
+def _primitive(item: pin.GeometryObject, link: str) -> SimShape | None:
+    shape = item.geometry
+    common = dict(name=item.name, link=link, joint=int(item.parentJoint), placement=pin.SE3(item.placement))
+    if isinstance(shape, coal.Box):
+        return SimShape(kind="box", size=np.asarray(shape.halfSide, dtype=float), **common)
+    if isinstance(shape, coal.Sphere):
+        return SimShape(kind="sphere", size=np.array([shape.radius]), **common)
+    if isinstance(shape, coal.Capsule):
+        return SimShape(kind="capsule", size=np.array([shape.radius, shape.halfLength]), **common)
+    if isinstance(shape, coal.Cylinder):
+        return SimShape(kind="cylinder", size=np.array([shape.radius, shape.halfLength]), **common)
+    return None
+
+
+def _mesh_shape(item: pin.GeometryObject, link: str, hull: trimesh.Trimesh, source: str) -> SimShape:
+    return SimShape(name=item.name, link=link, joint=int(item.parentJoint), placement=pin.SE3(item.placement),
+                    kind="mesh", size=np.zeros(0), vertices=np.asarray(hull.vertices, dtype=float),
+                    faces=np.asarray(hull.faces, dtype=np.int64), source=source)
+
+
+def _collision_shape(item: pin.GeometryObject, link: str) -> SimShape:
+    primitive = _primitive(item, link)
+    if primitive is not None:
+        return primitive
+    if hasattr(item.geometry, "vertices") and callable(item.geometry.vertices):
+        return _mesh_shape(item, link, convex_hull(np.asarray(item.geometry.vertices(), dtype=float)), "collision")
+    if item.meshPath and os.path.isfile(item.meshPath):
+        mesh = trimesh.load(item.meshPath, force="mesh")
+        return _mesh_shape(item, link, convex_hull(np.asarray(mesh.vertices) * np.asarray(item.meshScale)), "collision")
+    raise SpecError(item.name, "geometry", f"unsupported collision shape {type(item.geometry).__name__}")
+
+
+def simulation_shapes(model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel) -> tuple[SimShape, ...]:
+    """Every link's collision shapes (see the module docstring), in geometry-model order."""
+    by_link: dict[str, list] = {}
+    for item in collision.geometryObjects:
+        by_link.setdefault(model.frames[item.parentFrame].name, []).append(item)
+    shapes = []
+    for link, items in by_link.items():
+        if not _is_token(items):
+            shapes += [_collision_shape(item, link) for item in items]
+    for item in visual.geometryObjects:
+        link = model.frames[item.parentFrame].name
+        if link not in by_link or _is_token(by_link[link]):
+            shapes.append(_mesh_shape(item, link, collision_from_visual(item), "visual hull"))
+    return tuple(shapes)

@@ -1,0 +1,127 @@
+"""MuJoCo rollouts (planner_core.simulate): the model against Pinocchio, a short G1 step solved by the
+dynamic stage and simulated under the whole-body controller (it must stay upright), the record's
+bit-exact replay from model.xml, and the CLI's errors. The knee-knocker crossings are in
+bench/simulate.py. Budget: about 60 s on the 2-core machine."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from planner_core.dynamic import DynamicOptions, plan_dynamic
+from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
+from planner_core.robot import load_robot
+from planner_core.scene import load_scene
+from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout
+from planner_core.simulate.model import build_model
+from planner_core.simulate.state import layout, to_mujoco, to_pinocchio
+from workbench.cli import main
+
+ARMATURE = 0.05
+
+
+def pinocchio_with_armature(robot) -> pin.Model:
+    model = pin.Model(robot.model)
+    values = model.armature.copy()
+    values[6:] = ARMATURE
+    model.armature = values
+    return model
+
+
+@pytest.mark.parametrize("name", ["g1", "valkyrie", "ergocub"])
+def test_model_matches_pinocchio(name, robots):
+    """Frame positions at random configurations (1e-9 m), total mass (1e-9 kg) and forward dynamics
+    without contacts (1e-7 of the accelerations' scale) agree with Pinocchio."""
+    robot, scene = robots(name), load_scene("knee_knocker")
+    sim = build_model(robot, scene, np.full(robot.model.nv - 6, ARMATURE), lambda surface: 0.6, 0.6)
+    model = sim.compile()
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+    data, where = mujoco.MjData(model), layout(model, sim.joint_names)
+    reference = pinocchio_with_armature(robot)
+    ref_data = reference.createData()
+    assert abs(model.body_mass.sum() - robot.mass) < 1e-9
+    rng = np.random.default_rng(3)
+    for q in robot.random_configurations(4, rng):
+        quaternion = rng.normal(size=4)
+        q[:3], q[3:7] = rng.normal(size=3), quaternion / np.linalg.norm(quaternion)
+        v = rng.normal(size=reference.nv)
+        tau = rng.uniform(-0.5, 0.5, size=reference.nv - 6) * robot.torque_limit
+        data.qpos[:], data.qvel[:] = to_mujoco(q, v, where, model.nq, model.nv)
+        data.ctrl[where.actuator] = tau
+        mujoco.mj_forward(model, data)
+        back_q, back_v = to_pinocchio(data.qpos, data.qvel, where)
+        assert np.allclose(back_q, q, atol=1e-12) and np.allclose(back_v, v, atol=1e-12)
+        pin.framesForwardKinematics(reference, ref_data, q)
+        for frame, frame_id in robot.frame_ids.items():
+            site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, frame)
+            assert np.abs(data.site_xpos[site] - ref_data.oMf[frame_id].translation).max() < 1e-9, frame
+        a = pin.aba(reference, ref_data, q, v, np.r_[np.zeros(6), tau])
+        rotation = pin.Quaternion(q[3:7]).toRotationMatrix()
+        expected = np.r_[rotation @ (a[:3] + np.cross(v[3:6], v[:3])), a[3:6]]   # MuJoCo: world linear acceleration
+        scale = np.abs(a).max()
+        assert np.abs(data.qacc[:6] - expected).max() < 1e-7 * scale
+        assert np.abs(data.qacc[where.dof] - a[6:]).max() < 1e-7 * scale
+
+
+@pytest.fixture(scope="module")
+def stepped(tmp_path_factory):
+    """A 3.2 s G1 step (shift weight, lift the left foot, step back 0.1 m, bring the right one
+    alongside) solved by the dynamic stage, then rolled out in MuJoCo and written to disk."""
+    robot, scene = load_robot("g1"), load_scene("knee_knocker")
+    folder = tmp_path_factory.mktemp("sim")
+    path = folder / "step.seq.toml"
+    path.write_text(step_sequence_toml(robot, scene, step=-0.10, durations=(0.6, 0.7, 0.6, 0.7, 0.6)))
+    options = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.max_iterations": 120, "solver.time_limit_s": 40.0,
+                                        "model.locked_joints": robot.dynamic_locked_joints})
+    plan = plan_dynamic(synthetic_plan(path, scene, robot), robot, scene, options)
+    assert plan.report.converged
+    rollout = simulate(plan, robot, scene)
+    summary = summarise(rollout, plan, robot, scene)
+    write_rollout(folder / "out", rollout, summary)
+    return plan, rollout, summary, folder / "out"
+
+
+def test_short_rollout_stays_upright(stepped):
+    plan, rollout, summary, _ = stepped
+    assert rollout.status == "finished" and summary.fell is None
+    assert summary.end_tilt < 0.1 and summary.end_drop < 0.03
+    assert summary.max_slip_m < 0.02 and summary.max_penetration_m < 0.01
+    assert summary.tracking_max_m["LF"] < 0.03 and summary.tracking_max_m["T"] < 0.03
+    assert summary.qp_failures == 0
+    assert any(event.startswith("LF on ground") for event in summary.events)   # the lifted foot landed
+    assert abs(rollout.time[-1] - plan.duration) < 2 * rollout.timestep
+
+
+def test_record_replays_exactly_from_model_xml(stepped):
+    """From mj_resetData of the written model.xml, qpos[0], qvel[0] and ctrl[k] one mj_step at a
+    time reproduce every recorded state (MuJoCo is deterministic on one machine)."""
+    _, rollout, summary, out = stepped
+    model, record = read_rollout(out)
+    assert record["ctrl"].shape == (len(record["qpos"]) - 1, model.nu)
+    assert float(record["timestep"]) == model.opt.timestep
+    result = replay(model, record)
+    assert result.steps == len(rollout.ctrl)
+    assert result.max_qpos_error == 0.0 and result.max_qvel_error == 0.0
+    written = json.loads((out / "summary.json").read_text())
+    assert written["crossed"] == summary.crossed and written["max_slip_m"] == summary.max_slip_m
+
+
+def test_replay_detects_a_changed_control(stepped):
+    _, _, _, out = stepped
+    model, record = read_rollout(out)
+    record = dict(record)
+    record["ctrl"] = record["ctrl"].copy()
+    record["ctrl"][len(record["ctrl"]) // 2, 0] += 1.0
+    assert replay(model, record).max_qpos_error > 1e-9
+
+
+def test_cli_simulate_needs_a_dynamic_plan(tmp_path, capsys):
+    plan = tmp_path / "kinematic.plan.json"
+    assert main(["plan", "environments/sequences/g1_knee_knocker.seq.toml", "--out", str(plan)]) == 0
+    assert main(["simulate", str(plan), "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert "kinematic.plan.json" in error and "dynamic" in error
