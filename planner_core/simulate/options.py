@@ -44,8 +44,9 @@ class SimulateOptions:
     touched yet moves on into its surface at this speed (m/s), up to this depth (m). friction_fraction:
     the controller keeps tangential forces within this fraction of μ (the physics uses μ).
     cop_fraction: corner points of a sole's force model, as a fraction of its half extents.
-    settle: seconds simulated before the plan starts, holding its first sample. fall_tilt: torso tilt
-    (rad) beyond which the robot has fallen; fall_drop: base drop (m) below the plan's that counts too."""
+    hold_after: seconds simulated after the plan's end, holding its last sample. fall_tilt: torso tilt
+    (rad) from the plan's beyond which the robot has fallen; fall_drop: base drop (m) below the plan's
+    that counts too (the rollout stops there)."""
 
     control_period: float = 2e-3
     touchdown_window: float = 0.3

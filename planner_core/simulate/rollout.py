@@ -68,6 +68,7 @@ class Rollout:
     status: str
     wall_seconds: float
     sim_model: SimModel = field(repr=False)
+    planned_gaps: tuple = ()    # (frame, planned start s, surface, signed distance m) per contact span
 
 
 def _tilt(rotation: np.ndarray, planned: np.ndarray) -> float:
@@ -160,7 +161,8 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
     return Rollout(time=np.arange(count + 1) * dt, qpos=np.array(qpos), qvel=np.array(qvel),
                    ctrl=np.array(ctrl).reshape(count, model.nu), timestep=float(dt), trace=recorder.trace(penetration),
                    fell=fell, events=tuple(events), status=status, wall_seconds=time.perf_counter() - started,
-                   sim_model=sim_model)
+                   sim_model=sim_model, planned_gaps=tuple((c.frame, c.t0, c.surface, float(g))
+                                                           for c, g in zip(reference.contacts, gaps)))
 
 
 def _record(recorder: _Recorder, robot, control, model, data, reference_data, switch, touches, sample, t, q) -> None:

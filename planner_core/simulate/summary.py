@@ -27,6 +27,11 @@ SLIP_LOAD = 1.0
 
 @dataclass(frozen=True)
 class Summary:
+    """The verdict and figures (module docstring); lengths in m, times in s, forces in N.
+    `planned_gaps`: per contact span (frame, planned start, surface, m), the signed distance between
+    the frame's collision geometry and its surface in the plan's configuration at the planned start
+    (> 0: the planned contact stops short of the surface, < 0: it is planned inside it)."""
+
     crossed: bool
     status: str
     fell: float | None
@@ -47,6 +52,7 @@ class Summary:
     simulated_seconds: float
     wall_seconds: float
     visual_hull_links: tuple
+    planned_gaps: tuple = ()
 
     @property
     def realtime_ratio(self) -> float:
@@ -55,6 +61,7 @@ class Summary:
     def to_json_dict(self) -> dict:
         out = asdict(self)
         out["events"], out["visual_hull_links"] = list(self.events), list(self.visual_hull_links)
+        out["planned_gaps"] = [list(row) for row in self.planned_gaps]
         out["realtime_ratio"] = self.realtime_ratio
         return out
 
@@ -70,6 +77,7 @@ class Summary:
                                              for f in self.tracking_rms_m)),
             ("contact force error RMS", ", ".join(f"{f} {self.force_rms_n[f]:.0f} N (plan {self.force_planned_rms_n[f]:.0f})"
                                                   for f in self.force_rms_n)),
+            ("planned contact gaps", ", ".join(f"{f}@{t0:g}s {100 * g:+.1f} cm" for f, t0, _, g in self.planned_gaps)),
             ("QP failures", str(self.qp_failures)),
             ("wall time", f"{self.wall_seconds:.1f} s for {self.simulated_seconds:.2f} s simulated ({self.realtime_ratio:.2f}x real time)"),
         ]
@@ -127,5 +135,5 @@ def summarise(rollout, plan, robot, scene) -> Summary:
         tracking_max_m={f: float(e.max()) for f, e in error.items()},
         force_rms_n=force_error, force_planned_rms_n=force_planned, events=rollout.events,
         qp_failures=trace.qp_failures, simulated_seconds=float(rollout.time[-1]), wall_seconds=rollout.wall_seconds,
-        visual_hull_links=rollout.sim_model.visual_hull_links,
+        visual_hull_links=rollout.sim_model.visual_hull_links, planned_gaps=rollout.planned_gaps,
     )

@@ -1,0 +1,105 @@
+"""Simulation benchmark: each packaged sequence's dynamic plan rolled out in MuJoCo (planner_core.simulate).
+
+    python bench/simulate.py [--sequences g1_knee_knocker valkyrie_knee_knocker ...] [--plans DIR]
+                             [--repeat 3] [--json out.json] [--robot-path P]
+
+For each sequence: the dynamic plan (`mcplan plan SEQ --dynamic`, cached as DIR/<sequence>.plan.json,
+default /tmp/mcplan-plans; delete a file to re-plan), then `simulate` `--repeat` times (the rollout is
+deterministic: the repeats time it, their verdicts must agree), the summary of the first, and an
+independent replay of its ctrl in the written model.xml. Bars (issue "mcplan simulate"): crossed
+(base and both feet past the obstacles, upright, no external help, friction = the plan's μ), slip <=
+2 cm, penetration <= 1 cm, the replay equal to the record, and a 15 s crossing's wall time <= 60 s
+(median of the repeats; the ratio to real time is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from planner_core.dynamic.result import DynamicPlan  # noqa: E402
+from planner_core.plan_io import read_plan_document  # noqa: E402
+from planner_core.robot import load_robot  # noqa: E402
+from planner_core.scene import load_scene  # noqa: E402
+from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout  # noqa: E402
+
+SEQUENCES = ("g1_knee_knocker", "valkyrie_knee_knocker", "ergocub_knee_knocker", "g1_high_step_rail", "g1_duck_beam")
+SLIP_BAR, PENETRATION_BAR, WALL_BAR = 0.02, 0.01, 60.0
+
+
+def dynamic_plan(sequence: str, plans: Path, robot_path: str | None) -> Path:
+    path = plans / f"{sequence}.plan.json"
+    if not path.is_file():
+        plans.mkdir(parents=True, exist_ok=True)
+        command = [sys.executable, "-m", "workbench.cli", "plan", f"environments/sequences/{sequence}.seq.toml",
+                   "--dynamic", "--out", str(path)] + (["--robot-path", robot_path] if robot_path else [])
+        subprocess.run(command, cwd=ROOT, check=False, stdout=subprocess.DEVNULL)
+    return path
+
+
+def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict:
+    path = dynamic_plan(sequence, plans, robot_path)
+    if not path.is_file():
+        return {"sequence": sequence, "error": "the dynamic stage wrote no plan"}
+    document = read_plan_document(path)
+    plan = DynamicPlan.from_json_dict(document["dynamic"])
+    robot, scene = load_robot(plan.robot, search_path=robot_path), load_scene(plan.environment)
+    walls, first = [], None
+    for _ in range(repeat):
+        rollout = simulate(plan, robot, scene)
+        walls.append(rollout.wall_seconds)
+        first = first or rollout
+    summary = summarise(first, plan, robot, scene)
+    with tempfile.TemporaryDirectory() as out:
+        write_rollout(out, first, summary)
+        check = replay(*read_rollout(out))
+    wall = statistics.median(walls)
+    return {
+        "sequence": sequence, "plan_status": plan.status, **summary.to_json_dict(),
+        "wall_median_s": wall, "walls_s": walls, "realtime_ratio_median": wall / summary.simulated_seconds,
+        "replay_max_qpos_error": check.max_qpos_error, "replay_max_qvel_error": check.max_qvel_error,
+        "bars": {"crossed": summary.crossed, "slip": summary.max_slip_m <= SLIP_BAR,
+                 "penetration": summary.max_penetration_m <= PENETRATION_BAR,
+                 "replay": check.max_qpos_error == 0.0 and check.max_qvel_error == 0.0,
+                 "wall_15s": wall * 15.0 / summary.simulated_seconds <= WALL_BAR},
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sequences", nargs="+", default=list(SEQUENCES))
+    parser.add_argument("--plans", default="/tmp/mcplan-plans", help="folder caching the dynamic plans")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--robot-path", default=None)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    results = []
+    for sequence in args.sequences:
+        result = run(sequence, Path(args.plans), args.repeat, args.robot_path)
+        results.append(result)
+        if "error" in result:
+            print(f"{sequence}: {result['error']}")
+            continue
+        print(f"{sequence}: crossed {result['crossed']} ({result['status']}, fell {result['fell']}), "
+              f"slip {100 * result['max_slip_m']:.2f} cm, penetration {1000 * result['max_penetration_m']:.1f} mm, "
+              f"wall {result['wall_median_s']:.1f} s for {result['simulated_seconds']:.2f} s "
+              f"({result['realtime_ratio_median']:.2f}x real time; runs {', '.join(f'{w:.1f}' for w in result['walls_s'])}), "
+              f"replay error {result['replay_max_qpos_error']:.1e}; bars {result['bars']}")
+        for event in result["events"]:
+            print(f"    {event}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
