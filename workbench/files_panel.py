@@ -9,7 +9,7 @@ saved document is the one the sequence came from, edited (workbench.seqfile: com
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol
+from typing import Callable
 
 from planner_core.sequence import parse_sequence
 
@@ -20,19 +20,15 @@ from .host import PanelHost
 from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
 
 
-class SelectionOwner(Protocol):
-    """The editor, as the Files tab sees it: its selection is reset when another sequence opens."""
-
-    def reset_selection(self) -> None: ...
-
-
 def _reference_name(reference: str) -> str:
     return Path(reference).stem if reference.endswith(".toml") else reference
 
 
 class FilesPanel:
-    def __init__(self, wb: PanelHost, editor: SelectionOwner, workspace: Workspace):
-        self.wb, self.editor, self.workspace = wb, editor, workspace
+    """The Files tab; `reset_selection` is called before an opened sequence replaces the current one."""
+
+    def __init__(self, wb: PanelHost, workspace: Workspace, reset_selection: Callable[[], None]):
+        self.wb, self.workspace, self.reset_selection = wb, workspace, reset_selection
         self.syncing = 0
         self.pending: SaveTarget | None = None     # a save over a packaged file awaiting confirmation
         self.confirm_dialog = None
@@ -107,7 +103,7 @@ class FilesPanel:
         sequence = parse_sequence(path)
         self.workspace.check_reference(sequence.robot, str(path), "robot")
         self.workspace.check_reference(sequence.environment, str(path), "environment")
-        self.editor.reset_selection()
+        self.reset_selection()
         self._show_path(self.workspace.suggested_name(path))
         self.wb.switch_inputs(sequence)
         self.wb.set_status(f"opened {self.workspace.display(path)}")
