@@ -1,6 +1,6 @@
 """Dynamic-stage benchmark: the knee-knocker crossing of G1, Valkyrie and ergoCub, one table per robot.
 
-    python bench/dynamic.py [--robots g1 valkyrie ergocub] [--robot-path /work/shared/robots]
+    python bench/dynamic.py [--robots g1 valkyrie ergocub] [--robot-path DIR]
                             [--guess static|ik|best] [--json out.json] [--synthetic]
                             [--option NAME=VALUE ...]
 
@@ -126,7 +126,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub"])
-    parser.add_argument("--robot-path", default=str(ROOT.parent / "shared" / "robots"))
+    parser.add_argument("--robot-path", default=None, help="model search path (default: $MCPLAN_ROBOT_PATH)")
     parser.add_argument("--guess", default=DynamicOptions().solver.initial_guess, choices=["static", "ik", "best"],
                         help="initial guess (default: the stage's own default)")
     parser.add_argument("--synthetic", action="store_true")

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import time
 from pathlib import Path
 from types import MappingProxyType
@@ -101,7 +100,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["g1", "valkyrie", "ergocub", "talos"])
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--robot-path", default=os.environ.get("MCPLAN_ROBOT_PATH", str(Path(__file__).resolve().parents[2] / "shared" / "robots")))
+    parser.add_argument("--robot-path", default=None, help="model search path (default: $MCPLAN_ROBOT_PATH)")
     args = parser.parse_args()
     results = {name: bench_robot(name, args.repeats, args.robot_path) for name in args.robots}
     results["targets"] = {"g1_cold_s": 1.0, "g1_warm_ms": 100.0}

@@ -1,4 +1,4 @@
-"""Plan ⇄ JSON (DESIGN.md's plan format, version 1)."""
+"""Plan ⇄ JSON (the plan format of docs/formats.md, version 1)."""
 
 from __future__ import annotations
 

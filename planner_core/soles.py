@@ -14,19 +14,13 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .sequence import FEET
+from .frames import FEET
+from .robot.soles import sole_joint
 
 
 class SoleFrame(NamedTuple):
     joint: int            # the joint of the body that carries the sole
     placement: pin.SE3    # the sole frame in that joint's frame
-
-
-def sole_joint(model: pin.Model, joint: int) -> int:
-    """The last joint of the single chain below `joint`."""
-    while len(model.children[joint]) == 1:
-        joint = model.children[joint][0]
-    return joint
 
 
 def sole_frames(robot, model: pin.Model) -> dict[str, SoleFrame]:

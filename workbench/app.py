@@ -216,7 +216,7 @@ class Workbench:
             raise ValueError("no kinematic plan to start from: fix the sequence first")
         self.run_button.disabled = True
         try:
-            # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
+            # one solver thread: the GUI, its kinematic re-plans and the solve share the machine
             options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
             self.iteration_budget = options.solver.max_iterations
             request = JobRequest.for_plan(result.plan, where=self.session.path, robot_path=self.session.robot_path,

@@ -1,7 +1,7 @@
 """The one shared session of the workbench: the current inputs, the latest plan, and the re-plan
 worker. No viser here: the GUI and the scene listen to the session.
 
-Live re-planning (STYLE.md, GUI): an edit only replaces the frozen MotionSequence and bumps a
+Live re-planning (docs/architecture.md): an edit only replaces the frozen MotionSequence and bumps a
 generation counter; one worker thread waits until edits stop for `debounce_s`, plans the latest
 sequence with planner_core's KinematicPlanner, and publishes the result only if no newer edit
 arrived meanwhile (latest edit wins). Listeners run on the worker thread.

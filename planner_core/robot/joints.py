@@ -28,11 +28,9 @@ def joints_matching(fields: Fields, key: str, pattern: str, model: pin.Model) ->
     return matches
 
 
-def read_joint_values(fields: Fields, key: str, model: pin.Model, allowed: set[str] | None = None,
-                      positive: bool = False) -> dict[str, float]:
-    """A table `{joint name or pattern = number}` → {joint name: value}; a joint may match one key only."""
-    if allowed is not None:
-        fields.reject_unknown(allowed)
+def read_joint_values(fields: Fields, key: str, model: pin.Model, positive: bool = False) -> dict[str, float]:
+    """The table `key` of `fields`, `{joint name or pattern = number}`, as {joint name: value}; a joint
+    may match one key only."""
     table = fields.table_of(key, {})
     values: dict[str, float] = {}
     for pattern in table.table:

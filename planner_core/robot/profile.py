@@ -60,7 +60,8 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     reach = _read_reach(root.table_of("reach", {}))
     model, collision, visual, files = load_model(root, path, search_path)
     standing_fields = root.table_of("standing", {})
-    standing = read_joint_values(standing_fields, "joints", model, allowed=set(STANDING_KEYS))
+    standing_fields.reject_unknown(STANDING_KEYS)
+    standing = read_joint_values(standing_fields, "joints", model)
     model, collision, visual = lock_joints(root, model, collision, visual, standing)
     if model.nq - 7 != model.nv - 6:
         raise SpecError(path, "locked_joints", "joints with more than one configuration variable (continuous "
