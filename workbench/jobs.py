@@ -36,6 +36,8 @@ from planner_core.kinematic import KinematicPlan
 from planner_core.plan_io import plan_to_dict
 from planner_core.sequence import MotionSequence
 
+from .lifetime import exit_with_parent
+
 DEFAULT_TARGET = "planner_core.dynamic:plan_dynamic"
 CANCEL_GRACE_S = 0.4
 POLL_S = 0.05
@@ -92,6 +94,7 @@ def resolve_target(target: str) -> Callable:
 
 def _child(target: str, request: JobRequest, messages, cancel) -> None:
     """Entry point of the worker process (top level: spawn must import it)."""
+    exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         messages.put(("stage", "loading robot, scene and kinematic plan"))

@@ -12,7 +12,7 @@ from typing import NamedTuple, Sequence
 import pinocchio as pin
 
 from ..errors import SpecError
-from ..spec import Fields
+from ..spec import Fields, shown
 
 #: Colon-separated folders searched for the URDF a profile names (after an explicit search_path).
 ROBOT_PATH_ENV = "MCPLAN_ROBOT_PATH"
@@ -41,9 +41,9 @@ def resolve_profile(name_or_path: str | Path) -> Path:
     if text.endswith(".toml") or "/" in text or os.sep in text:
         return Path(text)
     path = robots_dir() / f"{text}.toml"
-    if not path.exists():
+    if len(text) > 100 or not path.is_file():
         known = sorted(p.stem for p in robots_dir().glob("*.toml"))
-        raise SpecError(text, "robot", f"no packaged robot of that name (known: {', '.join(known)})")
+        raise SpecError(shown(text), "robot", f"no packaged robot of that name (known: {', '.join(known)})")
     return path
 
 
