@@ -1,7 +1,7 @@
 """The fastest and most accelerated planned frame, and the largest junction jumps, of every packaged
 sequence's kinematic plan, against verify.py's limits (MAX_SPEED, MAX_ACCELERATION, JUNCTION_TOL).
 
-    MCPLAN_ROBOT_PATH=../shared/robots python -m bench.motion_limits
+    MCPLAN_ROBOT_PATH=DIR python -m bench.motion_limits
 """
 
 from __future__ import annotations
