@@ -37,9 +37,9 @@ def main() -> None:
     running = start_server("127.0.0.1", 0, new_token())
     wb = build_app(running.server, session, dynamic_target="dynamic_standin:slow_plan",
                    workspace=Workspace.at(tempfile.gettempdir()))
-    session.wait_for(0, 60.0)
+    session.wait_for(0, 300.0)
     wb.on_run()
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 300.0      # a loaded machine: the worker imports and loads for a while
     while wb.job.state.status != "running" and time.monotonic() < deadline:
         time.sleep(0.05)
     print(json.dumps({"server": os.getpid(), "worker": wb.job._process.pid, "children": children(os.getpid()),

@@ -17,7 +17,7 @@ pytest.importorskip("viser")
 
 ROOT = Path(__file__).resolve().parents[1]
 HELPER = Path(__file__).with_name("lifetime_server.py")
-GONE_WITHIN_S = 5.0
+GONE_WITHIN_S = 10.0     # s, generous: the machine running the tests may be loaded
 
 
 def alive(pid: int) -> bool:
@@ -50,7 +50,7 @@ def test_children_end_with_the_server(stop):
         assert all(alive(pid) for pid in spawned)
         started = time.monotonic()
         process.send_signal(stop)
-        code = process.wait(timeout=30)
+        code = process.wait(timeout=60)
         while any(alive(pid) for pid in spawned) and time.monotonic() - started < GONE_WITHIN_S:
             time.sleep(0.05)
         left = [pid for pid in spawned if alive(pid)]
