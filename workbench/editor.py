@@ -3,26 +3,25 @@ Files tab is workbench.files_panel.
 
 Every callback only builds an edited copy of the frozen MotionSequence (workbench.seqfile) and hands
 it to the session, which re-plans in its worker. Callbacks never raise into viser's thread pool:
-`guarded` shows the error in the status line. When the editor writes handle values itself (syncing
-the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates. The editor
-knows the workbench only through `EditorHost`.
+`guarded` (workbench.guard) shows the error in the status line. When the editor writes handle values
+itself (syncing the panels to the sequence) it sets `syncing`, and the callbacks ignore those updates.
+The editor knows the workbench only through `PanelHost` (workbench.host).
 """
 
 from __future__ import annotations
 
 import threading
-from typing import Protocol
 
 import numpy as np
-import viser
 
 from planner_core.frames import FOOT_OF, FRAMES
-from planner_core.sequence import AUTO, MotionSequence
+from planner_core.sequence import AUTO
 
 from . import seqfile
 from .files import Workspace
 from .files_panel import FilesPanel
 from .guard import guarded
+from .host import PanelHost
 from .session import Session
 
 GIZMO_SCALE = 0.12
@@ -32,22 +31,10 @@ def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
 
 
-class EditorHost(Protocol):
-    """What the editor needs from the workbench that holds it."""
-
-    server: viser.ViserServer
-    session: Session
-    time: float   # the time slider's value (s)
-
-    def set_status(self, text: str, error: bool = False) -> None: ...
-
-    def switch_inputs(self, sequence: MotionSequence) -> None: ...
-
-
 class Editor:
-    """The Sequence, Seeds and Files tabs."""
+    """The Sequence and Seeds tabs (and the Files tab's panel)."""
 
-    def __init__(self, wb: EditorHost, tabs, workspace: Workspace):
+    def __init__(self, wb: PanelHost, tabs, workspace: Workspace):
         self.wb = wb
         self.server = wb.server
         self.syncing = 0
@@ -106,7 +93,7 @@ class Editor:
         return self.wb.session
 
     def set_status(self, text: str, error: bool = False) -> None:
-        self.wb.set_status(text, error)
+        self.wb.set_status(text, error=error)
 
     def reset_selection(self) -> None:
         """Select the first segment and seed (a new sequence is coming)."""

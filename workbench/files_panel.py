@@ -9,27 +9,15 @@ saved document is the one the sequence came from, edited (workbench.seqfile: com
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable
 
-import viser
-
-from planner_core.sequence import MotionSequence, parse_sequence
+from planner_core.sequence import parse_sequence
 
 from . import seqfile
 from .files import SaveTarget, Workspace
 from .guard import guarded
-from .session import Session, packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
-
-
-class FilesHost(Protocol):
-    """What the Files tab needs from the workbench that holds it."""
-
-    server: viser.ViserServer
-    session: Session
-
-    def set_status(self, text: str, error: bool = False) -> None: ...
-
-    def switch_inputs(self, sequence: MotionSequence) -> None: ...
+from .host import PanelHost
+from .session import packaged_environments, packaged_robots, packaged_sequences, resolve_sequence_path
 
 
 def _reference_name(reference: str) -> str:
@@ -39,7 +27,7 @@ def _reference_name(reference: str) -> str:
 class FilesPanel:
     """The Files tab; `reset_selection` is called before an opened sequence replaces the current one."""
 
-    def __init__(self, wb: FilesHost, workspace: Workspace, reset_selection: Callable[[], None]):
+    def __init__(self, wb: PanelHost, workspace: Workspace, reset_selection: Callable[[], None]):
         self.wb, self.workspace, self.reset_selection = wb, workspace, reset_selection
         self.syncing = 0
         self.pending: SaveTarget | None = None     # a save over a packaged file awaiting confirmation

@@ -6,7 +6,7 @@ Profile fields (documented in docs/formats.md; robots/*.toml are commented examp
       $MCPLAN_ROBOT_PATH, then the profile's folder), package_dirs = [...] (relative to the URDF's folder)
   locked_joints = [names or shell patterns]   joints fixed at their standing value
   dynamic_locked_joints = [names or patterns]  joints the dynamic stage alone holds at their standing
-      value (DynamicOptions.locked_joints): the kinematic stage and the plan keep them
+      value (DynamicOptions.model.locked_joints): the kinematic stage and the plan keep them
   [extra_frames.NAME] parent = FRAME, xyz = [m], rpy = [rad]   fixed frames added to the model
   [frames] T, LF, RF, LK, RK, LH, RH = model frame names (feet and knees at joint origins)
   [standing] joints = {joint = rad}           the rest take 0; soles and torso are checked level
@@ -15,8 +15,8 @@ Profile fields (documented in docs/formats.md; robots/*.toml are commented examp
   [reach] samples, planes, seed               see planner_core.reach
   [dynamic_weights] NAME = value              this robot's dynamic-stage cost weights (names of
       planner_core.dynamic.options.DynamicWeights; the rest keep their defaults)
-  [dynamic_options] NAME = value              this robot's other dynamic-stage defaults (fields of
-      planner_core.dynamic.options.DynamicOptions but weights and locked_joints, which have the keys above)
+  [dynamic_options] GROUP.NAME = value        this robot's other dynamic-stage defaults (DynamicOptions'
+      group.field names, e.g. collision.margin, but weights and locked joints, which have the keys above)
 """
 
 from __future__ import annotations
@@ -49,6 +49,8 @@ REACH_KEYS = frozenset({"samples", "planes", "seed"})
 NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints", "dynamic_options")
 #: Clearance radii (m) outside this range are almost certainly a unit mistake.
 CLEARANCE_RANGE = (0.0, 0.5)
+#: Most reach-polytope samples and half-spaces a profile may ask for (the fit's time grows with both).
+MAX_REACH_SAMPLES, MAX_REACH_PLANES = 200_000, 200
 
 
 def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robot:
@@ -56,6 +58,8 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     path = resolve_profile(name_or_path)
     root = Fields(read_toml(path), path)
     root.reject_unknown(PROFILE_KEYS)
+    name = root.string("name", path.stem, max_length=100)
+    root.string("description", "")
     clearance = _read_clearance(root.table_of("clearance"))
     reach = _read_reach(root.table_of("reach", {}))
     model, collision, visual, files = load_model(root, path, search_path)
@@ -71,7 +75,7 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
     apply_limit_overrides(root.table_of("limits", {}), model)
     q0, soles = standing_pose(standing_fields, model, collision, visual, standing, frame_ids)
     return Robot(
-        name=root.string("name", path.stem),
+        name=name,
         profile_path=path,
         model_files=files,
         source_digest=source_digest(root.table, files),
@@ -129,7 +133,7 @@ def _read_reach(fields: Fields) -> ReachOptions:
     fields.reject_unknown(REACH_KEYS)
     default = ReachOptions()
     return ReachOptions(
-        samples=fields.integer("samples", default.samples, minimum=100),
-        planes=fields.integer("planes", default.planes, minimum=4),
-        seed=fields.integer("seed", default.seed, minimum=0),
+        samples=fields.integer("samples", default.samples, minimum=100, maximum=MAX_REACH_SAMPLES),
+        planes=fields.integer("planes", default.planes, minimum=4, maximum=MAX_REACH_PLANES),
+        seed=fields.integer("seed", default.seed, minimum=0, maximum=2 ** 32 - 1),
     )
