@@ -231,7 +231,7 @@ def test_saves_outside_the_work_folder_are_refused_with_a_status(workbench, name
     wb, files = workbench, workbench.editor.files
     files.path.value = name
     press(files.save_button)
-    assert is_error(wb) and "on_save:" in wb.status_text
+    assert is_error(wb) and "save:" in wb.status_text
     assert not (files.workspace.workdir.parent / "x.toml").exists() and not Path("/tmp/mcplan_outside.seq.toml").exists()
 
 
@@ -315,7 +315,7 @@ def test_export_of_an_infeasible_plan_says_why(workbench, monkeypatch):
     monkeypatch.setattr(wb.session, "result", replace(wb.session.result, plan=None))
     wb.set_status("ready")
     press(wb.json_button)
-    assert is_error(wb) and "on_download_json:" in wb.status_text and "no plan to export" in wb.status_text
+    assert is_error(wb) and "download json:" in wb.status_text and "no plan to export" in wb.status_text
 
 
 def test_plan_json_download(workbench):
