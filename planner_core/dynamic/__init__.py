@@ -41,14 +41,13 @@ __all__ = ["plan_dynamic", "DynamicOptions", "DynamicWeights", "DynamicPlan", "D
            "ContactSpan", "FrameTracking", "DEFAULT_FRICTION"]
 
 
-
 def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOptions, progress, cancel,
                                deadline: float, offset: int):
     """Solve the problem `start()` gives from its guess, (dp, xs0, us0): the warm-up first (unless
-    warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
+    solver.warmup_scale is 1), then the full problem from its iterate. The collision pairs were chosen at the
     guess's configurations, which can be far from where the links go: after the warm-up, and then up to
     options.collision.rounds times after a solve, if the iterate brings a pair that has no barrier
-    within collision_margin, add every pair within collision_activation of it, give the nodes whose
+    within collision.margin, add every pair within collision.activation of it, give the nodes whose
     pairs changed new models (problem.rebuild: in place, the other nodes are kept), and continue
     from the iterate, within the same iteration budget and deadline. Returns the last problem and the
     combined outcome. The problem comes from `start` so that nothing outside holds it (see
@@ -75,8 +74,8 @@ def solve_with_pair_refinement(layout: ProblemLayout, start, options: DynamicOpt
 
 
 def _pairs_near(layout: ProblemLayout, dp, xs, options: DynamicOptions) -> list | None:
-    """The problem's pairs plus every pair within collision_activation at the iterate `xs`, or None
-    when every pair within collision_margin there already has a barrier."""
+    """The problem's pairs plus every pair within collision.activation at the iterate `xs`, or None
+    when every pair within collision.margin there already has a barrier."""
     configurations = [x[: dp.model.nq] for x in xs]
     distances = pair_distances(layout, configurations)
     violated = pairs_within(layout, distances, options.collision.margin)

@@ -1,4 +1,4 @@
-"""The plan on the robot's full model when the solve held some joints (DynamicOptions.locked_joints).
+"""The plan on the robot's full model when the solve held some joints (DynamicOptions.model.locked_joints).
 
 The problem is built on `robot.with_locked_joints(...)`: the locked joints stay at their standing value,
 at rest. Putting them back changes no motion. It adds their holding torques: Pinocchio's RNEA on the full
