@@ -7,9 +7,12 @@ changed; the sequence TOML writer round-trip; the dynamic job machinery against 
 from __future__ import annotations
 
 import base64
+import os
 import re
+import signal
 import time
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -18,9 +21,13 @@ import pytest
 
 viser = pytest.importorskip("viser")
 
+from planner_core.dynamic.result import ContactSpan, DynamicPlan  # noqa: E402
+from planner_core.inputs import load_plan  # noqa: E402
+from planner_core.plan_io import plan_to_dict  # noqa: E402
 from planner_core.sequence import parse_sequence  # noqa: E402
 from workbench import app, seqfile  # noqa: E402
 from workbench.app import build_app  # noqa: E402
+from workbench.files import Workspace  # noqa: E402
 from workbench.jobs import DynamicJob, JobRequest  # noqa: E402
 from workbench.plots import force_series  # noqa: E402
 from workbench.session import Session, packaged_sequences  # noqa: E402
@@ -36,10 +43,11 @@ def press(button) -> None:
 
 
 @pytest.fixture(scope="module")
-def workbench():
+def workbench(tmp_path_factory):
     session = Session.open(str(KNEE_KNOCKER))
     server = viser.ViserServer(host="127.0.0.1", port=0)
-    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
+    workspace = Workspace.at(tmp_path_factory.mktemp("workdir"))
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan", workspace=workspace)
     session.wait_for(0, PLAN_TIMEOUT_S)
     yield wb
     wb.close()
@@ -202,15 +210,112 @@ def test_time_slider_poses_robot_and_reach(workbench):
     wb.region_toggles["LH"].value = True
 
 
-def test_save_and_open(workbench, tmp_path):
-    wb = workbench
-    path = tmp_path / "mine.seq.toml"
-    wb.editor.path.value = str(path)
-    press(wb.editor.save_button)
+def test_save_and_open(workbench):
+    wb, files = workbench, workbench.editor.files
+    path = files.workspace.workdir / "mine.seq.toml"
+    files.path.value = "mine.seq.toml"
+    press(files.save_button)
     assert seqfile.sequences_equal(parse_sequence(path), wb.session.sequence)
-    press(wb.editor.open_button)
+    assert wb.session.path == path and files.path.value == "mine.seq.toml"
+    press(files.open_button)
     settle(wb)
     assert wb.session.path == path and wb.session.result.ok
+
+
+def is_error(wb) -> bool:
+    return wb.status_text.startswith("<span style='color:#dc1e1e'>")
+
+
+@pytest.mark.parametrize("name", ["../x.toml", "/tmp/mcplan_outside.seq.toml", "~/x.seq.toml", ".bashrc_like"])
+def test_saves_outside_the_work_folder_are_refused_with_a_status(workbench, name):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = name
+    press(files.save_button)
+    assert is_error(wb) and "on_save:" in wb.status_text
+    assert not (files.workspace.workdir.parent / "x.toml").exists() and not Path("/tmp/mcplan_outside.seq.toml").exists()
+
+
+def test_opening_a_foreign_file_is_refused_without_echoing_it(workbench):
+    wb, files = workbench, workbench.editor.files
+    files.path.value = "/etc/shadow"
+    press(files.open_button)
+    assert is_error(wb) and "only *.seq.toml" in wb.status_text and "root:" not in wb.status_text
+    outside = files.workspace.workdir.parent / "foreign.toml"
+    outside.write_text('api_token = "hunter2"\n')
+    files.path.value = str(outside)
+    press(files.open_button)
+    assert is_error(wb) and "outside the work folder" in wb.status_text and "api_token" not in wb.status_text
+
+
+def test_overwriting_a_packaged_sequence_needs_confirmation(workbench, tmp_path, monkeypatch):
+    wb, files = workbench, workbench.editor.files
+    packaged = tmp_path / "environments"                   # a source checkout as the work folder
+    (packaged / "sequences").mkdir(parents=True)
+    target = packaged / "sequences" / "g1_knee_knocker.seq.toml"
+    target.write_text(KNEE_KNOCKER.read_text())
+    target.chmod(0o644)
+    monkeypatch.setattr(files, "workspace", Workspace(workdir=tmp_path.resolve(), packaged=(packaged.resolve(),)))
+    edited = seqfile.set_duration(wb.session.sequence, 0, 2.75)
+    monkeypatch.setattr(wb.session, "sequence", edited)
+    files.path.value = "environments/sequences/g1_knee_knocker.seq.toml"
+    press(files.save_button)
+    assert "confirm" in wb.status_text and target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.cancel_overwrite_button)
+    assert wb.status_text == "save cancelled" and files.confirm_dialog is None
+    assert target.read_text() == KNEE_KNOCKER.read_text()
+    press(files.save_button)
+    press(files.overwrite_button)
+    assert wb.status_text.startswith("saved") and parse_sequence(target).segments[0].duration == 2.75
+    assert "# 1: left hand" in target.read_text() and (target.stat().st_mode & 0o777) == 0o644
+
+
+def buttons(wb) -> list[tuple[str, object]]:
+    """Every button of the workbench's panels, by attribute name."""
+    found = []
+    for owner in (wb, wb.editor, wb.editor.files):
+        for name, value in vars(owner).items():
+            if isinstance(value, viser.GuiButtonHandle):
+                found.append((f"{type(owner).__name__}.{name}", value))
+    return found
+
+
+def clicked_method(button) -> tuple[object, str]:
+    """The panel object and the name of the method a button's click callback calls."""
+    (callback,) = button._impl.update_cb
+    owner = next(cell.cell_contents for cell in callback.__closure__ if not callable(cell.cell_contents))
+    (name,) = [n for n in callback.__code__.co_names if n.startswith("on_")]
+    return owner, name
+
+
+def test_every_button_reports_its_errors_in_the_status(workbench, monkeypatch):
+    """Each button's callback is guarded on its own panel, and an exception in it reaches the status
+    line (Workbench buttons too: they have no `wb`)."""
+    wb = workbench
+    found = buttons(wb)
+    assert {"Workbench.json_button", "Workbench.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
+    for label, button in found:
+        owner, name = clicked_method(button)
+        assert hasattr(getattr(type(owner), name), "__wrapped__"), f"{label} calls {name}, which is not guarded"
+
+        def failing(self, *args, **kwargs):
+            raise RuntimeError(f"boom in {label}")
+
+        failing.__name__ = name
+        from workbench.guard import guarded
+
+        with monkeypatch.context() as patch:
+            patch.setattr(type(owner), name, guarded(failing))
+            wb.set_status("ready")
+            press(button)
+        assert is_error(wb) and f"boom in {label}" in wb.status_text, label
+
+
+def test_export_of_an_infeasible_plan_says_why(workbench, monkeypatch):
+    wb = workbench
+    monkeypatch.setattr(wb.session, "result", replace(wb.session.result, plan=None))
+    wb.set_status("ready")
+    press(wb.json_button)
+    assert is_error(wb) and "on_download_json:" in wb.status_text and "no plan to export" in wb.status_text
 
 
 def test_plan_json_download(workbench):
@@ -232,7 +337,7 @@ def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monk
 
     monkeypatch.setattr(app.export, "plan_json", full_disk)
     press(workbench.json_button)
-    assert "on_download_json" in workbench.status_text and "no space left" in workbench.status_text
+    assert "download json" in workbench.status_text and "no space left" in workbench.status_text
 
 
 # ----------------------------------------------------------------------------------------------
@@ -249,7 +354,8 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     state = wb.job.wait(60.0)
     assert state.status == "done", state.error
     assert state.history and state.history[-1][0] == 5
-    assert wb.source.value == "dynamic result" and wb.dynamic["q"]
+    assert isinstance(state.result, DynamicPlan) and wb.dynamic is state.result
+    assert wb.source.value == "dynamic result" and len(wb.dynamic.q) == 11
     assert "done" in wb.job_status.content
     assert not wb.run_button.disabled
     assert len(wb.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
@@ -257,19 +363,43 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     wb.source.value = "kinematic guide"
 
 
-def test_dynamic_job_cancel_within_one_second():
-    job = DynamicJob(JobRequest(sequence_toml=seqfile.sequence_to_toml(parse_sequence(KNEE_KNOCKER)), kinematic=False),
-                     target="dynamic_standin:slow_plan")
+def started_slow_job(wb) -> DynamicJob:
+    """A job of the stand-in that iterates every 50 ms, on the workbench's plan, once it iterates."""
+    job = DynamicJob(JobRequest.for_plan(wb.session.result.plan), target="dynamic_standin:slow_plan")
     job.start()
     deadline = time.monotonic() + 60.0
     while not job.state.history and time.monotonic() < deadline:
         time.sleep(0.05)
     assert job.state.history, job.state.error
+    return job
+
+
+def test_the_job_gets_the_plan_the_gui_holds(workbench):
+    """The request carries the session's kinematic plan as a plan document; the child rebuilds that
+    plan from it (no re-planning) with the same curves."""
+    plan = workbench.session.result.plan
+    request = JobRequest.for_plan(plan, robot_path=None)
+    assert request.plan["kinematic"]["frames"]["LH"] == plan_to_dict(plan)["kinematic"]["frames"]["LH"]
+    rebuilt = load_plan(request.plan, request.where).plan
+    times = np.linspace(0.0, plan.duration, 50)
+    for frame, trajectory in plan.trajectories.items():
+        assert np.array_equal(rebuilt.trajectories[frame].position(times), trajectory.position(times)), frame
+
+
+def test_dynamic_job_cancel_within_one_second(workbench):
+    job = started_slow_job(workbench)
     started = time.perf_counter()
     job.cancel()
     assert time.perf_counter() - started <= 1.0
     assert job.state.status == "cancelled"
     assert not job._process.is_alive()
+
+
+def test_a_killed_worker_is_reported(workbench):
+    job = started_slow_job(workbench)
+    os.kill(job._process.pid, signal.SIGKILL)
+    state = job.wait(10.0)
+    assert state.status == "failed" and "killed by signal 9 (SIGKILL)" in state.error, state.error
 
 
 @pytest.mark.parametrize("target, text", [("dynamic_standin:crashing_plan", "stand-in solver exploded"),
@@ -312,12 +442,9 @@ def test_html_recording_is_self_contained(workbench):
 def test_friction_margin_uses_the_touched_surface_normal():
     """A hand on a jamb (normal along +y): pushing along the normal has margin μ|f|, a force
     along the wall with the same size has a negative margin; outside the span there is none."""
-    result = {
-        "t": [0.0, 1.0, 2.0],
-        "contacts": [{"frame": "LH", "t0": 0.5, "t1": 2.0, "normal": [0.0, 1.0, 0.0], "mu": 0.5}],
-        "forces": {"LH": [[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]]},
-    }
-    labels, (t, normal, margin) = force_series(result)
+    jamb = ContactSpan("LH", 0.5, 2.0, "jamb", (0.0, 0.3, 1.0), (0.0, 1.0, 0.0), 0.5)
+    forces = {"LH": np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]])}
+    labels, (t, normal, margin) = force_series(np.array([0.0, 1.0, 2.0]), forces, [jamb])
     assert labels == ["LH normal (N)", "LH friction margin (N)"]
     assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
     assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])
@@ -330,7 +457,7 @@ def test_pickers_switch_sequence_environment_and_robot():
     wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan")
     try:
         session.wait_for(0, PLAN_TIMEOUT_S)
-        editor = wb.editor
+        editor = wb.editor.files
         editor.sequence_dropdown.value = "g1_high_step_rail"
         result = session.wait_for(session.generation, PLAN_TIMEOUT_S)
         assert result.ok, result.message

@@ -10,13 +10,13 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.dynamic.result import DynamicPlan
 from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
 from planner_core.sequence import MotionSequence
@@ -25,39 +25,31 @@ from planner_core.ik import FrameFollower, guide_configuration
 
 from . import export
 from .editor import Editor
+from .files import Workspace
 from .guard import guarded
-from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .jobs import ACTIVE, DEFAULT_TARGET, DynamicJob, JobRequest, JobState, JobStatus
 from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
-from .seqfile import sequence_to_toml
 from .session import PlanResult, Session
+from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
 
-def absolute_references(sequence: MotionSequence) -> MotionSequence:
-    """Robot/environment paths made absolute (names stay names), for a file written elsewhere."""
-    def fix(reference: str) -> str:
-        if reference.endswith(".toml") or "/" in reference:
-            return str(Path(reference).resolve())
-        return reference
-
-    return replace(sequence, robot=fix(sequence.robot), environment=fix(sequence.environment))
-
-
 class Workbench:
     """Server-side state shared by every connected tab."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET):
+    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+                 workspace: Workspace | None = None):
         self.server, self.session, self.dynamic_target = server, session, dynamic_target
         self.syncing = 0
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
         self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
-        self.dynamic: dict | None = None
+        self.dynamic: DynamicPlan | None = None
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -73,7 +65,8 @@ class Workbench:
         gui = server.gui
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
-        self.editor = Editor(self, tabs)
+        self.editor = Editor(self, tabs, workspace or Workspace.at())
+        self.sweep_panel = SweepPanel(self, tabs)
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())
@@ -150,7 +143,7 @@ class Workbench:
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
-        self.session.load_inputs(sequence)
+        self.session.switch_inputs(sequence)
 
     def _reach(self):
         try:
@@ -161,8 +154,8 @@ class Workbench:
 
     # -- time ---------------------------------------------------------------------------------
     def configuration_at(self, t: float) -> np.ndarray:
-        if self.source.value == "dynamic result" and self.dynamic and self.dynamic.get("q"):
-            return interpolate_configuration(self.session.robot.model, np.asarray(self.dynamic["t"]), np.asarray(self.dynamic["q"]), t)
+        if self.source.value == "dynamic result" and self.dynamic is not None and len(self.dynamic.q):
+            return interpolate_configuration(self.session.robot.model, self.dynamic.t, self.dynamic.q, t)
         result = self.session.result
         plan = result.plan if result is not None and result.plan is not None else self.view.plan
         robot = self.session.robot
@@ -220,17 +213,16 @@ class Workbench:
     def on_run(self) -> None:
         if self.job is not None and self.job.running:
             return
+        result = self.session.result
+        if result is None or result.plan is None:
+            raise ValueError("no kinematic plan to start from: fix the sequence first")
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
             options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
             self.iteration_budget = options.solver.max_iterations
-            request = JobRequest(
-                sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
-                folder=str(self.session.path.parent) if self.session.path else "",
-                robot_path=self.session.robot_path,
-                options=options.to_dict(),
-            )
+            request = JobRequest.for_plan(result.plan, where=self.session.path, robot_path=self.session.robot_path,
+                                          options=options.to_dict())
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -249,7 +241,7 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        if state.status in ("starting", "running"):
+        if state.status in ACTIVE:
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
             self.progress.value = float(min(100.0, 100.0 * state.iteration / self.iteration_budget))
@@ -258,18 +250,16 @@ class Workbench:
             return
         self.run_button.disabled = False
         self.cancel_button.disabled = True
-        if state.status == "done":
+        if state.status is JobStatus.DONE:
             self.progress.value = 100.0
-            self.dynamic = state.result
-            result = dict(state.result or {})
-            result.setdefault("history", state.history)
-            self.plots.show_result(result, self.session.robot.torque_limit)
-            report = result.get("report", {})
-            summary = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in report.items())
-            self.job_status.content = f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {summary or 'no report'}"
-            if self.dynamic.get("q"):
+            self.dynamic = plan = state.result
+            self.plots.show_result(plan, self.session.robot.torque_limit)
+            report = plan.report
+            self.job_status.content = (f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {report.status}, "
+                                       f"{report.iterations} iterations, cost {report.cost:.4g}")
+            if len(plan.q):
                 self.source.value = "dynamic result"
-        elif state.status == "cancelled":
+        elif state.status is JobStatus.CANCELLED:
             self.job_status.content = f"⏹ dynamic job cancelled after {state.iteration} iterations"
         else:
             first = (state.error or "unknown error").strip().splitlines()[0]
@@ -308,9 +298,11 @@ class Workbench:
         self.session.close()
 
 
-def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
-    """Populate `server` with the workbench for `session`; returns the shared state."""
+def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+              workspace: Workspace | None = None) -> Workbench:
+    """Populate `server` with the workbench for `session`; returns the shared state. Files open and
+    save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
-    return Workbench(server, session, dynamic_target=dynamic_target)
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
