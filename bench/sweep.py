@@ -33,15 +33,10 @@ sys.path.insert(0, str(ROOT))
 
 from planner_core.sweep import load_sweep  # noqa: E402
 from planner_core.sweep.report import write_report  # noqa: E402
-from planner_core.sweep.results import read_results, timing_columns  # noqa: E402
+from planner_core.sweep.results import comparable_rows, read_results  # noqa: E402
 from planner_core.sweep.runner import ray_session, run_sweep  # noqa: E402
 
 SWEEPS = ROOT / "environments" / "sweeps"
-
-
-def comparable(out: Path, spec) -> list[dict]:
-    skip = set(timing_columns(spec))
-    return [{k: v for k, v in row.items() if k not in skip} for row in read_results(out).to_pylist()]
 
 
 def cold_plan_seconds(sequence: Path) -> float:
@@ -63,7 +58,7 @@ def bench_kinematic(rounds: int, out: Path) -> dict:
                 started = time.perf_counter()
                 run = run_sweep(spec, folder, workers=workers, progress=False)
                 wall = time.perf_counter() - started
-                rows = comparable(folder, spec)
+                rows = comparable_rows(folder, spec)
                 reference = reference or rows
                 identical &= rows == reference
                 runs.append({"workers": workers, "threads": run.threads, "points": run.ran, "wall_s": round(wall, 2),

@@ -17,19 +17,21 @@ import numpy as np
 import viser
 
 from planner_core.dynamic.options import DynamicOptions
+from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
-from planner_core.sequence import FRAMES, MotionSequence
+from planner_core.sequence import MotionSequence
 
-from . import export
-from .editor import Editor, guarded
-from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
-from .cli import DEFAULT_HOST, DEFAULT_PORT
-from .plots import Plots
 from planner_core.ik import FrameFollower, guide_configuration
 
+from . import export
+from .editor import Editor
+from .files import Workspace
+from .guard import guarded
+from .jobs import DEFAULT_TARGET, DynamicJob, JobRequest, JobState
+from .plots import Plots
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .seqfile import sequence_to_toml
-from .session import PlanResult, Session, packaged_sequences
+from .session import PlanResult, Session
 from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
@@ -50,16 +52,15 @@ def absolute_references(sequence: MotionSequence) -> MotionSequence:
 class Workbench:
     """Server-side state shared by every connected tab."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET):
+    def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+                 workspace: Workspace | None = None):
         self.server, self.session, self.dynamic_target = server, session, dynamic_target
         self.syncing = 0
         self.time = 0.0
         self.playing = False
         self.job: DynamicJob | None = None
-        self.job_state: JobState | None = None
-        self.iteration_budget = DynamicOptions().max_iterations   # for the progress bar
+        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
         self.dynamic: dict | None = None
-        self.dynamic_generation = -1
         self.last_download: tuple[str, bytes] | None = None
         self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
@@ -75,8 +76,8 @@ class Workbench:
         gui = server.gui
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
-        self.editor = Editor(self, tabs)
-        self.sweep_panel = SweepPanel(self, tabs)
+        self.editor = Editor(self, tabs, workspace or Workspace.at())
+        self.sweep_panel = SweepPanel(self, tabs, self.editor.files)
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
             self.time_slider.on_update(lambda _: self.on_time())
@@ -84,7 +85,7 @@ class Workbench:
             self.play_button.on_click(lambda _: self.on_play())
             self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
             self.source.on_update(lambda _: self.on_time())
-            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none"] + [f for f in FRAMES if f != "T"], initial_value="none")
+            self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none", *REACH_FRAMES], initial_value="none")
             self.reach_dropdown.on_update(lambda _: self.on_reach())
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}
@@ -226,15 +227,14 @@ class Workbench:
         self.run_button.disabled = True
         try:
             # one solver thread: the GUI and its kinematic replans share the machine (DESIGN.md pitfall)
-            options = DynamicOptions.for_robot(self.session.robot, threads=1)
-            self.iteration_budget = options.max_iterations
+            options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
+            self.iteration_budget = options.solver.max_iterations
             request = JobRequest(
                 sequence_toml=sequence_to_toml(absolute_references(self.session.sequence)),
                 folder=str(self.session.path.parent) if self.session.path else "",
                 robot_path=self.session.robot_path,
                 options=options.to_dict(),
             )
-            self.dynamic_generation = self.session.generation
             self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
             self.plots.show_cost([])
             self.job.start()
@@ -253,7 +253,6 @@ class Workbench:
 
     def on_job_change(self, state: JobState) -> None:
         """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        self.job_state = state
         if state.status in ("starting", "running"):
             iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
             self.job_status.content = f"⏳ dynamic job: {iteration}"
@@ -313,31 +312,11 @@ class Workbench:
         self.session.close()
 
 
-def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET) -> Workbench:
-    """Populate `server` with the workbench for `session`; returns the shared state."""
+def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
+              workspace: Workspace | None = None) -> Workbench:
+    """Populate `server` with the workbench for `session`; returns the shared state. Files open and
+    save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
-    return Workbench(server, session, dynamic_target=dynamic_target)
-
-
-def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
-          host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path=None,
-          dynamic_target: str = DEFAULT_TARGET) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started. Binds `host` (127.0.0.1 by default)."""
-    if sequence is None and env is not None and robot is None:
-        matching = [name for name, path in packaged_sequences().items() if f'environment = "{env}"' in path.read_text()]
-        sequence = matching[0] if matching else None
-    session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
-    server = viser.ViserServer(host=host, port=port)
-    workbench = build_app(server, session, dynamic_target)
-    print(f"mcplan workbench on http://{host}:{server.get_port()} — {session.robot.name} in {session.scene.name!r}; Ctrl-C to stop")
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)

@@ -1,5 +1,9 @@
 """The workbench's Sweep tab: open a results folder of `mcplan sweep`, pick a point, and its inputs
-load into the scene and re-plan (a point's plan is the same wherever it is planned)."""
+load into the scene and re-plan (a point's plan is the same wherever it is planned).
+
+The folder is named by text like any file: it must lie in the work folder (workbench.files), its
+`sweep.json` is opened through the same rules, and a point's sequence opens as the Files tab opens one.
+"""
 
 from __future__ import annotations
 
@@ -7,29 +11,35 @@ from pathlib import Path
 
 from planner_core.sweep.points import SEQUENCE_FILE
 from planner_core.sweep.report import outcome, sweep_layout
+from planner_core.sweep.results import GUARD
 
-from .editor import guarded
+from .guard import guarded
+from .host import PanelHost
 
 NO_POINT = "(open a results folder)"
 
 
 class SweepPanel:
-    def __init__(self, wb, tabs):
-        self.wb, self.syncing = wb, 0
+    def __init__(self, wb: PanelHost, tabs, files):
+        self.wb, self.files, self.syncing = wb, files, 0
         self.rows: dict[str, dict] = {}
         self.out: Path | None = None
+        self.stages: list[str] = []
         gui = wb.server.gui
         with tabs.add_tab("Sweep"):
-            self.folder = gui.add_text("Results folder", "")
+            self.folder = gui.add_text("Results folder", "", hint=f"a `mcplan sweep --out` folder in {files.workspace.workdir}")
             self.open_button = gui.add_button("Open results", icon="folder-open")
             self.open_button.on_click(lambda _: self.on_open())
             self.points = gui.add_dropdown("Point", options=[NO_POINT], initial_value=NO_POINT)
             self.points.on_update(lambda _: self.on_point())
             self.info = gui.add_markdown("")
 
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.wb.set_status(text, error)
+
     @guarded
     def on_open(self) -> None:
-        out = Path(self.folder.value).expanduser()
+        out = self.files.workspace.for_open(str(Path(self.folder.value.strip() or ".") / GUARD), (".json",)).parent
         stages, parameters, rows = sweep_layout(out)
         labels = {}
         for row in rows:
@@ -42,7 +52,7 @@ class SweepPanel:
             self.points.value = NO_POINT
         finally:
             self.syncing -= 1
-        self.info.content = f"{len(rows)} points in {out}"
+        self.info.content = f"{len(rows)} points in {self.files.workspace.display(out)}"
 
     @guarded
     def on_point(self) -> None:
@@ -51,4 +61,4 @@ class SweepPanel:
             return
         details = "; ".join(row[f"{s}.detail"] for s in self.stages if row.get(f"{s}.detail"))
         self.info.content = f"**{outcome(row, self.stages)}** {details}"
-        self.wb.editor.open_path(self.out / "points" / row["point"] / SEQUENCE_FILE)
+        self.files.open_path(self.files.workspace.for_open(str(self.out / "points" / row["point"] / SEQUENCE_FILE)))

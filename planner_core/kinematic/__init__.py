@@ -16,20 +16,23 @@ import time
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+import cvxpy as cp
 import numpy as np
 
 from ..errors import SpecError
+from ..frames import FRAMES
 from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
-from ..sequence import FRAMES, MotionSequence, PlannedSequence, plan_targets
+from ..sequence import MotionSequence, PlannedSequence, plan_targets
 from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
-from .families import explain_infeasibility, solve_problem
+from .families import explain_infeasibility
 from .layout import Layout, build_layout, frame_legs
-from .polygonal import PolygonalOptions, PolygonalProblem, build_polygonal
+from .polygonal import PolygonalOptions, build_polygonal
 from .regions import FrameRegions
-from .result import BezierPiece, FrameTrajectory, KinematicPlan
+from .result import SCENE, SEQUENCE, BezierPiece, FrameTrajectory, KinematicPlan, PlacedSeed
+from .solvers import KEPT, SolveStatus, solve_problem
 from .timing import distribute_time
 
 __all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "plan_kinematic"]
@@ -40,8 +43,8 @@ class KinematicOptions:
     iris: IrisOptions = IrisOptions()
     #: Two regions count as connected when their intersection holds a ball of this radius (m).
     min_overlap: float = 0.02
-    #: Bridging seeds tried per leg before the region sequencing gives up.
-    bridge_attempts: int = 8
+    #: Automatic seeds placed per leg before the region sequencing gives up (0: none).
+    auto_seeds: int = 40
     polygonal: PolygonalOptions = PolygonalOptions()
     bezier: BezierOptions = BezierOptions()
     #: Shortest piece, as a fraction of its segment.
@@ -66,7 +69,7 @@ class KinematicPlanner:
             self._reach = reach_polytopes(self.robot)
         reach = self._reach
         frame_regions = self.grow_regions(planned)
-        legs = {f: frame_legs(planned, f, frame_regions[f], self.options.bridge_attempts) for f in FRAMES}
+        legs = {f: frame_legs(planned, f, frame_regions[f], self.options.auto_seeds) for f in FRAMES}
         offsets, regions = {}, []
         for frame in FRAMES:
             offsets[frame] = len(regions)
@@ -80,11 +83,12 @@ class KinematicPlanner:
         if self._compiled is not None and self._compiled[0] == key:
             _, bezier, warm = self._compiled
             bezier.set_known(planned)
-            solvers["polygonal"] = "kept (same layout)"
-            solvers["bezier"], warm = resolve(bezier.problem, warm)
-            if warm is not None:
-                self._compiled = (key, bezier, warm)
-        if solvers.get("bezier") != "CLARABEL":
+            solvers["polygonal"] = KEPT
+            resolved = resolve(bezier.problem, warm)
+            if resolved.status is SolveStatus.OPTIMAL:
+                solvers["bezier"] = cp.CLARABEL
+                self._compiled = (key, bezier, resolved.warm)
+        if "bezier" not in solvers:
             # first plan of this layout, or the warm re-solve with the kept time distribution did
             # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
             polygonal_started = time.perf_counter()
@@ -110,19 +114,20 @@ class KinematicPlanner:
 
     def solve_cold(self, bezier: BezierProblem, layout: Layout) -> tuple[str, WarmStart]:
         """Solve a freshly built OCP (15) on all its rows; the near-active ones seed later re-solves."""
-        solver, warm = solve_full(bezier.problem)
-        if solver == "infeasible":
+        outcome = solve_full(bezier.problem)
+        if outcome.status is SolveStatus.INFEASIBLE:
             raise explain_infeasibility("Bézier OCP (15)", bezier.families, bezier.hard, len(layout.points_per_segment))
-        if solver != "CLARABEL":  # numerical trouble: the solver chain with its SCS fallback
+        if outcome.status is SolveStatus.FAILED:  # numerical trouble: the solver chain with its SCS fallback
             solver = self.solve(bezier.problem, "Bézier OCP (15)", bezier.families, bezier.hard, layout)
             return solver, WarmStart(np.arange(0))  # no working set known: re-solves add rows as needed
-        return solver, warm
+        return cp.CLARABEL, outcome.warm
 
     def solve(self, problem, stage: str, families, hard, layout: Layout) -> str:
-        solver = solve_problem(problem, stage)
-        if solver == "infeasible":
+        """Solve `problem` (stage `stage`) with the solver chain; the name of the solver that solved it."""
+        outcome = solve_problem(problem, stage)
+        if outcome.status is SolveStatus.INFEASIBLE:
             raise explain_infeasibility(stage, families, hard, len(layout.points_per_segment))
-        return solver
+        return outcome.solver
 
     def grow_regions(self, planned: PlannedSequence) -> dict[str, FrameRegions]:
         """Regions of each frame from its default seeds (start, targets) and the extra seeds."""
@@ -132,15 +137,19 @@ class KinematicPlanner:
             clearance = float(self.robot.clearance[frame])
             options = IrisOptions(**{**self.options.iris.__dict__, "clearance": clearance})
             grown = self.scene.inflated(clearance)
-            cache = self._regions.setdefault(frame, ({}, {}))
-            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1])
+            cache = self._regions.setdefault(frame, ({}, {}, {}))
+            regions = FrameRegions(frame, self.scene, options, self.options.min_overlap, grown=cache[0], overlaps=cache[1], auto=cache[2])
             seeds = [planned.start[frame]] + [t[frame] for t in planned.targets if frame in t]
             for point in seeds:
                 if grown.obstacle_containing(point) is not None:
                     raise SpecError(sequence.path or "sequence", frame, f"{frame} at {np.round(point, 3).tolist()} (start pose or target) is within its clearance {clearance} m of an obstacle")
-            seeds += list(self.scene.seeds) + [s.point for s in sequence.seeds if not s.frames or frame in s.frames]
             for point in seeds:
-                regions.add_seed(np.asarray(point, dtype=float))
+                regions.hold(point)
+            for point in self.scene.seeds:
+                regions.add_seed(point, SCENE)
+            for seed in sequence.seeds:
+                if not seed.frames or frame in seed.frames:
+                    regions.add_seed(seed.point, SEQUENCE)
             result[frame] = regions
         return result
 
@@ -168,6 +177,7 @@ def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: Be
         frame_regions=MappingProxyType({f: tuple(range(offsets[f], offsets[f] + len(frame_regions[f].regions))) for f in FRAMES}),
         trajectories=MappingProxyType(trajectories), timings_s=MappingProxyType(timings),
         solvers=MappingProxyType(solvers),
+        seeds=tuple(PlacedSeed(s.frame, s.point, s.origin, offsets[f] + s.region) for f in FRAMES for s in frame_regions[f].seeds),
     )
 
 

@@ -2,7 +2,7 @@
 
     environment.obstacles.sill.size[2]     a key of a table, a list item by its `name`, an index
     sequence.segments[1].duration
-    dynamic.default_friction               a field of DynamicOptions, however its fields are grouped
+    dynamic.contacts.default_friction      a field of DynamicOptions, through its groups
 
 A key into a list of tables selects the item whose `name` is that key. Paths into tables (the
 environment and sequence files) must exist in the base file; paths into dataclasses must name a field
@@ -143,7 +143,9 @@ def dataclass_get(obj: Any, tokens) -> Any:
         if dataclasses.is_dataclass(obj) and isinstance(token, str):
             names = [f.name for f in dataclasses.fields(obj)]
             if token not in names:
-                raise PathError(f"{where}: no field {token!r} (fields: {', '.join(names)})")
+                nested = find_field(obj, token)
+                hint = f"; it is {format_path(tokens[:depth] + nested)}" if nested else ""
+                raise PathError(f"{where}: no field {token!r} (fields: {', '.join(names)}{hint})")
             obj = getattr(obj, token)
         elif isinstance(obj, Mapping) and isinstance(token, str):
             if token not in obj and depth + 1 < len(tokens):

@@ -52,6 +52,14 @@ def timing_columns(spec: SweepSpec) -> tuple[str, ...]:
     return (*names, "worker")
 
 
+def comparable_rows(out: Path, spec: SweepSpec) -> list[dict]:
+    """The rows of a results folder as two runs of the same sweep should agree on: without wall
+    times and the worker, and with the folder itself left out of messages (they name point files)."""
+    skip, prefix = set(timing_columns(spec)), f"{Path(out).resolve()}/"
+    return [{k: v.replace(prefix, "") if isinstance(v, str) else v for k, v in row.items() if k not in skip}
+            for row in read_results(out).to_pylist()]
+
+
 class ResultStore:
     """Appends rows to DIR/results.parquet and says which points are finished."""
 
