@@ -244,7 +244,7 @@ def test_workbench_opens_a_results_folder_and_loads_a_point(six):
     try:
         session.wait_for(0, 60.0)
         panel = wb.sweep_panel
-        panel.folder.value = str(out.parent.parent)
+        panel.folder.value = str(REPO)   # outside the work folder: refused, named in the status
         click(panel.open_button)
         assert "outside the work folder" in wb.status_text and list(panel.points.options) == ["(open a results folder)"]
         panel.folder.value = out.name

@@ -1,9 +1,6 @@
 """The workbench's Sweep tab: open a results folder of `mcplan sweep`, pick a point, and its inputs
-load into the scene and re-plan (a point's plan is the same wherever it is planned).
-
-The folder is named by text like any file: it must lie in the work folder (workbench.files), its
-`sweep.json` is opened through the same rules, and a point's sequence opens as the Files tab opens one.
-"""
+load into the scene and re-plan (a point's plan is the same wherever it is planned). The folder and
+the point's files pass the Files tab's Workspace rules: only inside the work folder."""
 
 from __future__ import annotations
 
@@ -11,23 +8,20 @@ from pathlib import Path
 
 from planner_core.sweep.points import SEQUENCE_FILE
 from planner_core.sweep.report import outcome, sweep_layout
-from planner_core.sweep.results import GUARD
 
 from .guard import guarded
-from .host import PanelHost
 
 NO_POINT = "(open a results folder)"
 
 
 class SweepPanel:
-    def __init__(self, wb: PanelHost, tabs, files):
-        self.wb, self.files, self.syncing = wb, files, 0
+    def __init__(self, wb, tabs):
+        self.wb, self.syncing = wb, 0
         self.rows: dict[str, dict] = {}
         self.out: Path | None = None
-        self.stages: list[str] = []
         gui = wb.server.gui
         with tabs.add_tab("Sweep"):
-            self.folder = gui.add_text("Results folder", "", hint=f"a `mcplan sweep --out` folder in {files.workspace.workdir}")
+            self.folder = gui.add_text("Results folder", "")
             self.open_button = gui.add_button("Open results", icon="folder-open")
             self.open_button.on_click(lambda _: self.on_open())
             self.points = gui.add_dropdown("Point", options=[NO_POINT], initial_value=NO_POINT)
@@ -39,7 +33,7 @@ class SweepPanel:
 
     @guarded
     def on_open(self) -> None:
-        out = self.files.workspace.for_open(str(Path(self.folder.value.strip() or ".") / GUARD), (".json",)).parent
+        out = self.wb.editor.files.workspace.for_folder(self.folder.value)
         stages, parameters, rows = sweep_layout(out)
         labels = {}
         for row in rows:
@@ -52,7 +46,7 @@ class SweepPanel:
             self.points.value = NO_POINT
         finally:
             self.syncing -= 1
-        self.info.content = f"{len(rows)} points in {self.files.workspace.display(out)}"
+        self.info.content = f"{len(rows)} points in {out}"
 
     @guarded
     def on_point(self) -> None:
@@ -61,4 +55,5 @@ class SweepPanel:
             return
         details = "; ".join(row[f"{s}.detail"] for s in self.stages if row.get(f"{s}.detail"))
         self.info.content = f"**{outcome(row, self.stages)}** {details}"
-        self.files.open_path(self.files.workspace.for_open(str(self.out / "points" / row["point"] / SEQUENCE_FILE)))
+        files = self.wb.editor.files
+        files.open_path(files.workspace.for_open(str(self.out / "points" / row["point"] / SEQUENCE_FILE)))

@@ -1,6 +1,7 @@
 """Kinematic stage (paper IV-B): motion sequence → region sequences → OCP (7) → timing → OCP (15).
 
-`plan_kinematic(scene, robot, sequence)` plans from scratch. `KinematicPlanner` does the same but
+`plan_kinematic(scene, robot, sequence)` plans from scratch and returns only a plan that passes the
+independent checks (verify.py). `KinematicPlanner` plans without them (they take several warm re-plans' time) but
 keeps what does not change between calls — IRIS regions per (frame, seed), the compiled CVXPY
 Bézier problem per region layout and its near-active rows — so that the workbench's live loop
 re-plans in tens of milliseconds after a target or seed moves. While the layout (region sequence and
@@ -19,12 +20,13 @@ from types import MappingProxyType
 import cvxpy as cp
 import numpy as np
 
-from ..errors import SpecError
+from ..errors import InfeasibleError, SpecError
 from ..frames import FRAMES
 from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
 from ..sequence import MotionSequence, PlannedSequence, plan_targets
+from ..verify import verify_kinematic
 from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
 from .families import explain_infeasibility
@@ -59,7 +61,7 @@ class KinematicPlanner:
     robot: object
     options: KinematicOptions = field(default_factory=KinematicOptions)
     _regions: dict = field(default_factory=dict)
-    _compiled: tuple | None = None   # (layout key, BezierProblem, WarmStart)
+    _compiled: tuple | None = None   # (layout key, BezierProblem, WarmStart, the regions it was built on)
     _reach: dict | None = None
 
     def plan(self, sequence: MotionSequence) -> KinematicPlan:
@@ -80,14 +82,15 @@ class KinematicPlanner:
         key = layout_key(layout, regions, sequence)
         timings = {"iris": iris_done - started, "polygonal": 0.0}
         solvers = {}
+        built_on = regions
         if self._compiled is not None and self._compiled[0] == key:
-            _, bezier, warm = self._compiled
+            _, bezier, warm, built_on = self._compiled
             bezier.set_known(planned)
             solvers["polygonal"] = KEPT
             resolved = resolve(bezier.problem, warm)
             if resolved.status is SolveStatus.OPTIMAL:
                 solvers["bezier"] = cp.CLARABEL
-                self._compiled = (key, bezier, resolved.warm)
+                self._compiled = (key, bezier, resolved.warm, built_on)
         if "bezier" not in solvers:
             # first plan of this layout, or the warm re-solve with the kept time distribution did
             # not succeed: run the whole pipeline (a fresh time distribution may well be feasible)
@@ -96,12 +99,13 @@ class KinematicPlanner:
             timings["polygonal"] = time.perf_counter() - polygonal_started
             bezier = build_bezier(planned, pieces, regions, reach, self.robot.knee_foot_length, self.options.bezier)
             solvers["bezier"], warm = self.solve_cold(bezier, layout)
-            self._compiled = (key, bezier, warm)
+            built_on = regions
+            self._compiled = (key, bezier, warm, built_on)
         done = time.perf_counter()
         timings["bezier_solver"] = float(bezier.problem.solver_stats.solve_time or 0.0)
         timings["bezier"] = done - started - timings["iris"] - timings["polygonal"]
         timings["total"] = done - started
-        return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, timings=timings,
+        return assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier, built_on, timings=timings,
                              solvers=solvers, scene=self.scene, robot=self.robot)
 
     def time_distribution(self, sequence, layout: Layout, regions, reach) -> tuple[dict, str, float]:
@@ -155,20 +159,24 @@ class KinematicPlanner:
 
 
 def layout_key(layout: Layout, regions: list[Region], sequence: MotionSequence) -> tuple:
-    """What the compiled problems depend on besides their Parameters."""
+    """What the compiled problems depend on besides their Parameters: the region (object) of every
+    edge, not its index, so that a region the paths do not use (a seed being dragged elsewhere)
+    neither rebuilds them nor, by shifting the indices of later frames' regions, forces a rebuild."""
     return (
         layout.points_per_segment,
-        tuple(layout.frames[f].edge_regions for f in FRAMES),
-        tuple(id(r) for r in regions),
+        tuple(tuple(id(regions[g]) for g in layout.frames[f].edge_regions) for f in FRAMES),
         tuple((s.duration, tuple(sorted(s.motion)), tuple(sorted(s.free))) for s in sequence.segments),
     )
 
 
-def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: BezierProblem, timings, solvers, scene, robot) -> KinematicPlan:
+def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: BezierProblem, built_on, timings, solvers, scene, robot) -> KinematicPlan:
+    """The plan; `built_on` is the region list `bezier` was built on, whose indices its pieces use
+    (a kept problem's regions may sit at other indices of this plan's list)."""
     trajectories = {}
     for frame in FRAMES:
+        own = frame_regions[frame].regions
         pieces = tuple(
-            BezierPiece(t0=p.t0, t1=p.t1, region=p.region, control_points=bezier.control_points(frame, k))
+            BezierPiece(t0=p.t0, t1=p.t1, region=offsets[frame] + own.index(built_on[p.region]), control_points=bezier.control_points(frame, k))
             for k, p in enumerate(bezier.pieces[frame])
         )
         trajectories[frame] = FrameTrajectory(frame, pieces)
@@ -182,5 +190,14 @@ def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: Be
 
 
 def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> KinematicPlan:
-    """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning)."""
-    return KinematicPlanner(scene, robot, options or KinematicOptions()).plan(sequence)
+    """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning). The plan
+    is returned only if it passes every independent check (verify_kinematic); otherwise an
+    InfeasibleError names the failed checks (a solver's answer that is wrong is never returned)."""
+    planner = KinematicPlanner(scene, robot, options or KinematicOptions())
+    plan = planner.plan(sequence)
+    report = verify_kinematic(plan, scene, robot, planner._reach)
+    if not report.passed:
+        failed = "; ".join(f"{c.name} ({c.frame}) {c.value:.3g} > {c.tolerance:.3g}" for c in report.failed[:6])
+        raise InfeasibleError("kinematic plan", detail=f"the solved plan fails {len(report.failed)} independent "
+                                                       f"checks: {failed}")
+    return plan

@@ -46,7 +46,13 @@ def read_frames(fields: Fields, model: pin.Model) -> dict[str, str]:
     fields.reject_unknown(set(FRAMES))
     frames = {planned: fields.string(planned) for planned in FRAMES}
     for planned, name in frames.items():
-        frame_id(fields, planned, name, model)
+        frame = model.frames[frame_id(fields, planned, name, model)]
+        if frame.type == pin.FrameType.JOINT or frame.parentJoint == 0:
+            raise fields.error(planned, f"{name!r} is a joint's frame or fixed to the world: map {planned} to a link "
+                                        f"(or an [extra_frames] frame) that moves with the robot")
+        other = next((p for p, n in frames.items() if n == name and p != planned), None)
+        if other is not None:
+            raise fields.error(planned, f"{name!r} is also the frame of {other}: every planned frame needs its own")
     return frames
 
 
