@@ -75,7 +75,10 @@ def ray_session(address: str | None, cpus: int):
             # the workers import the same planner_core as this process (not another installed copy)
             source = str(Path(__file__).resolve().parents[2])
             path = os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH", "")) if p)
-            ray.init(num_cpus=cpus, runtime_env={"env_vars": {"PYTHONPATH": path}}, **options)
+            # no memory monitor: on a shared machine it kills our workers for others' memory; the
+            # kernel's OOM killer still decides, and a killed worker's point is re-run (schedule)
+            ray.init(num_cpus=cpus, runtime_env={"env_vars": {"PYTHONPATH": path}},
+                     _system_config={"memory_monitor_refresh_ms": 0}, **options)
     except ConnectionError as error:
         raise SpecError("--address", "--address", f"cannot join the Ray cluster at {address!r}: {error}") from None
     try:
@@ -135,7 +138,7 @@ def schedule(ray, todo: list[PointInputs], stages, store: ResultStore, out: Path
                 worker, item = running.pop(ref)
                 try:
                     result = ray.get(ref)
-                except ray.exceptions.RayActorError as error:
+                except (ray.exceptions.RayActorError, ray.exceptions.OutOfMemoryError, ray.exceptions.WorkerCrashedError) as error:
                     attempts[item.point.id] += 1
                     worker = actor.remote(tuple(stages), robot_path, threads)
                     if attempts[item.point.id] < ATTEMPTS:
