@@ -159,7 +159,10 @@ def listed_cases() -> list[dict]:
 
 
 def structured_case(rng: random.Random, kind: str) -> dict:
-    table = copy.deepcopy(BASE_TABLES[kind])
+    """One field of the parsed file replaced, deleted, duplicated (a list item) or joined by an
+    unknown sibling; the field a refusal must name is worked out on the unchanged table."""
+    base = BASE_TABLES[kind]
+    table = copy.deepcopy(base)
     path, value = rng.choice(list(nodes(table)))
     parent = parent_of(table, path)
     operator = rng.random()
@@ -168,19 +171,19 @@ def structured_case(rng: random.Random, kind: str) -> dict:
         if isinstance(value, (int, float)) and not isinstance(value, bool) and rng.random() < 0.3:
             replacement = value * rng.choice([-1, 1e6, 1e-6, 1e30])
         parent[path[-1]] = copy.deepcopy(replacement)
-        name = f"{field_name(path)} = {toml_value(replacement)[:30]}"
+        name, field = f"{field_name(path)} = {toml_value(replacement)[:30]}", expected_field(base, path)
     elif operator < 0.8:
         del parent[path[-1]]
+        field = expected_field(base, path) if isinstance(path[-1], str) else expected_field(base, path[:-1])
         name = f"del {field_name(path)}"
     elif operator < 0.9 and isinstance(parent, list):
         parent.insert(path[-1], copy.deepcopy(value))
-        name = f"dup {field_name(path)}"
+        name, field = f"dup {field_name(path)}", expected_field(base, path[:-1])
     else:
         holder = value if isinstance(value, dict) else (parent if isinstance(parent, dict) else table)
         holder["unknown_field"] = 1
         path = (path if holder is value else path[:-1] if holder is parent else ()) + ("unknown_field",)
-        name = f"add {field_name(path)}"
-    field = expected_field(table, path) if operator >= 0.7 or path[-1] in parent_of(table, path) else field_name(path)
+        name = field = field_name(path)
     return case(kind, name, toml_text(table), field)
 
 
@@ -202,7 +205,7 @@ def all_cases(count: int, seed: int) -> list[dict]:
     rng = random.Random(seed)
     cases = listed_cases()
     while len(cases) < count:
-        kind = rng.choice(("env", "seq", "seq", "robot"))
+        kind = rng.choice(("env", "env", "seq", "seq", "robot"))
         cases.append(structured_case(rng, kind) if rng.random() < 0.8 else text_case(rng, kind))
     return cases
 
@@ -260,9 +263,32 @@ def run_case(item: dict, folder: Path, cache: dict) -> dict:
     return outcome
 
 
+def parse_g1_once() -> None:
+    """The worker parses G1's URDF (example-robot-data) once and hands each load_robot a copy: the
+    rest of every mutated profile is read for real (an unchanged `model` field loads the same model)."""
+    import pinocchio as pin
+
+    from planner_core.robot import profile
+    from planner_core.robot.model_files import LoadedModel
+
+    real, memo = profile.load_model, {}
+
+    def load_model(root, path, search_path):
+        if root.table.get("model") != "example-robot-data:g1" or root.has("urdf") or root.has("package_dirs"):
+            return real(root, path, search_path)
+        if not memo:
+            memo["g1"] = real(root, path, search_path)
+        kept = memo["g1"]
+        return LoadedModel(pin.Model(kept.model), kept.collision.copy(), kept.visual.copy(), kept.files)
+
+    profile.load_model = load_model
+
+
 def worker(connection) -> None:
     from planner_core.robot import load_robot
     from planner_core.scene import load_scene
+
+    parse_g1_once()
 
     cache = {"robot": load_robot("g1"), "scene": load_scene("knee_knocker")}
     connection.send("ready")
@@ -293,15 +319,17 @@ class Slot:
         self.connection.send(CASES[self.item])
 
 
-def run_all(workers: int) -> list[dict]:
+def run_all(workers: int, budget_s: float) -> list[dict | None]:
+    """Every input's outcome (None for those not started within `budget_s` seconds)."""
     context = mp.get_context("spawn")
+    deadline = time.perf_counter() + budget_s
     slots = [Slot(context) for _ in range(workers)]
     results: list[dict | None] = [None] * len(CASES)
     queue = list(range(len(CASES)))[::-1]
     for slot in slots:
         slot.give(queue.pop())
-    done = 0
-    while done < len(CASES):
+    done, started = 0, workers
+    while done < started:
         for k, slot in enumerate(slots):
             if slot.item is None:
                 continue
@@ -325,8 +353,9 @@ def run_all(workers: int) -> list[dict]:
                 slot.process.kill()
                 slots[k] = slot = Slot(context)
             slot.item = None
-            if queue:
+            if queue and time.perf_counter() < deadline:
                 slot.give(queue.pop())
+                started += 1
             if done % 100 == 0:
                 print(f"  {done}/{len(CASES)}", file=sys.stderr, flush=True)
     for slot in slots:
@@ -340,23 +369,25 @@ def names_field(item: dict, outcome: dict) -> bool:
     return field == expected or field.startswith(expected + ".") or field.startswith(expected + "[")
 
 
-def summary(results: list[dict]) -> dict:
-    table = Counter((item["kind"], outcome["result"]) for item, outcome in zip(CASES, results))
-    bad = lambda result: [(i, CASES[i]["kind"], CASES[i]["name"], o.get("error"), o.get("message", "")[-400:])  # noqa: E731
-                          for i, o in enumerate(results) if o["result"] == result]
-    wrongly = [(CASES[i]["kind"], CASES[i]["name"], o["result"]) for i, o in enumerate(results)
-               if CASES[i]["listed"] and o["result"] in ("accepted", "wrong plan")]
-    own = [(item, o) for item, o in zip(CASES, results) if item["field"] and o.get("error") == "SpecError"
+def summary(outcomes: list[dict | None]) -> dict:
+    ran = [i for i, o in enumerate(outcomes) if o is not None]
+    cases, results = [CASES[i] for i in ran], [outcomes[i] for i in ran]
+    table = Counter((item["kind"], outcome["result"]) for item, outcome in zip(cases, results))
+    bad = lambda result: [(c["kind"], c["name"], o.get("error"), o.get("message", "")[-400:])  # noqa: E731
+                          for c, o in zip(cases, results) if o["result"] == result]
+    wrongly = [(c["kind"], c["name"], o["result"]) for c, o in zip(cases, results)
+               if c["listed"] and o["result"] in ("accepted", "wrong plan")]
+    own = [(item, o) for item, o in zip(cases, results) if item["field"] and o.get("error") == "SpecError"
            and o.get("error_where") == o["where"]]
     exact = [names_field(item, o) for item, o in own]
     return {
-        "inputs": len(results), "per_kind": {f"{k}/{r}": n for (k, r), n in sorted(table.items())},
+        "inputs": len(results), "listed_inputs": sum(c["listed"] for c in cases), "per_kind": {f"{k}/{r}": n for (k, r), n in sorted(table.items())},
         "tracebacks": bad("traceback"), "hangs": bad("hang"), "crashes": bad("crash"),
         "wrongly_accepted_listed": wrongly, "wrong_plans": bad("wrong plan"),
         "spec_errors_for_the_mutated_file": len(own), "naming_the_mutated_field": sum(exact),
         "share_naming_the_field": sum(exact) / max(len(own), 1),
         "not_naming": [(item["name"], item["field"], o.get("field")) for (item, o), ok in zip(own, exact) if not ok][:40],
-        "slowest_s": max(o.get("seconds", 0.0) for o in results),
+        "slowest_s": max((o.get("seconds", 0.0) for o in results), default=0.0),
     }
 
 
@@ -367,13 +398,14 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--budget-s", type=float, default=math.inf, help="start no input after this many seconds")
     args = parser.parse_args()
     CASES = all_cases(args.count, args.seed)
     started = time.perf_counter()
-    results = run_all(args.workers)
+    results = run_all(args.workers, args.budget_s)
     report = summary(results)
     report["wall_s"] = time.perf_counter() - started
-    for key in ("inputs", "per_kind", "spec_errors_for_the_mutated_file", "naming_the_mutated_field", "share_naming_the_field",
+    for key in ("inputs", "listed_inputs", "per_kind", "spec_errors_for_the_mutated_file", "naming_the_mutated_field", "share_naming_the_field",
                 "slowest_s", "wall_s"):
         print(f"{key}: {report[key]}")
     for key in ("tracebacks", "hangs", "crashes", "wrongly_accepted_listed", "wrong_plans", "not_naming"):
@@ -383,7 +415,7 @@ def main() -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"report": report, "cases": [dict(c, text=c["text"][:200]) for c in CASES],
                                                "results": results}, default=str))
-    clean = not (report["tracebacks"] or report["hangs"] or report["crashes"] or report["wrongly_accepted_listed"]
+    clean = report["inputs"] == len(CASES) and not (report["tracebacks"] or report["hangs"] or report["crashes"] or report["wrongly_accepted_listed"]
                  or report["wrong_plans"]) and report["share_naming_the_field"] >= 0.95
     return 0 if clean else 1
 

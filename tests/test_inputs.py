@@ -144,6 +144,27 @@ def test_a_start_at_the_domain_edge_is_a_spec_error(tmp_path, owner, g1):
     refused(lambda p: load_sequence(sequence, load_scene(environment), g1), where, "start.xy")
 
 
+ROBOT = ROOT / "robots/g1.toml"
+
+
+@pytest.mark.parametrize("keys, new, field", [
+    (["description"], 3, "description"), (["description"], {"a": 1}, "description"),
+    (["reach", "samples"], 10 ** 9, "reach.samples"), (["reach", "planes"], 2 ** 63, "reach.planes"),
+    (["frames", "T"], "root_joint", "frames.T"), (["frames", "T"], "universe", "frames.T"),
+    (["frames", "RF"], "left_ankle_pitch_link", "frames.RF"),
+])
+def test_robot_values_accepted_before_are_refused(tmp_path, keys, new, field):
+    path = tmp_path / "r.toml"
+    path.write_text(toml(changed(ROBOT, keys, new)))
+    refused(load_robot, path, field)
+
+
+def test_a_huge_robot_name_is_a_spec_error():
+    with pytest.raises(SpecError, match="no packaged robot") as info:
+        load_robot("r" * 100_000)
+    assert info.value.field == "robot" and len(str(info.value)) < 1000
+
+
 # ------------------------------------------------------------------ the plan-time guard
 def test_plan_kinematic_refuses_a_plan_that_fails_a_check(monkeypatch, tmp_path, scene, g1):
     """plan_kinematic returns only plans that verify_kinematic passes: here a check made to fail

@@ -50,7 +50,7 @@ def read_frames(fields: Fields, model: pin.Model) -> dict[str, str]:
         if frame.type == pin.FrameType.JOINT or frame.parentJoint == 0:
             raise fields.error(planned, f"{name!r} is a joint's frame or fixed to the world: map {planned} to a link "
                                         f"(or an [extra_frames] frame) that moves with the robot")
-        other = next((p for p, n in frames.items() if n == name and p != planned), None)
+        other = next((p for p, n in frames.items() if n == name and FRAMES.index(p) < FRAMES.index(planned)), None)
         if other is not None:
             raise fields.error(planned, f"{name!r} is also the frame of {other}: every planned frame needs its own")
     return frames
