@@ -33,6 +33,8 @@ import tomllib
 from collections import Counter
 from pathlib import Path
 
+import tomlkit
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE = {"env": ROOT / "environments/knee_knocker.toml",
         "seq": ROOT / "environments/sequences/g1_knee_knocker.seq.toml",
@@ -44,23 +46,8 @@ HOSTILE = [math.nan, math.inf, -math.inf, 1e300, -1e300, 5e-324, 0, -1, 2 ** 63,
            "/dev/zero", "/tmp/", "../../../etc/passwd", "root_joint"]
 
 
-# ------------------------------------------------------------------ TOML text of a table
-def toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value == math.inf else "-inf" if value == -math.inf else repr(value))
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
-
-
 def toml_text(table: dict) -> str:
-    return "".join(f"{json.dumps(key)} = {toml_value(value)}\n" for key, value in table.items())
+    return tomlkit.dumps(table)
 
 
 # ------------------------------------------------------------------ paths into a table
@@ -171,7 +158,7 @@ def structured_case(rng: random.Random, kind: str) -> dict:
         if isinstance(value, (int, float)) and not isinstance(value, bool) and rng.random() < 0.3:
             replacement = value * rng.choice([-1, 1e6, 1e-6, 1e30])
         parent[path[-1]] = copy.deepcopy(replacement)
-        name, field = f"{field_name(path)} = {toml_value(replacement)[:30]}", expected_field(base, path)
+        name, field = f"{field_name(path)} = {repr(replacement)[:30]}", expected_field(base, path)
     elif operator < 0.8:
         del parent[path[-1]]
         field = expected_field(base, path) if isinstance(path[-1], str) else expected_field(base, path[:-1])

@@ -8,6 +8,7 @@ by the robot's ankle height along that surface's normal; `"auto"` knee targets f
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -297,28 +298,30 @@ def check_target(scene: Scene, robot, target: np.ndarray, where, field: str, fra
     check_seed(grown, target, where=where, field=field, what=f"{frame} target")
 
 
+@contextmanager
+def named_as(path: Path, key: str):
+    """A SpecError about the reference itself (a missing, unreadable or unknown file or name) raised
+    inside becomes one about the sequence's field `key`; errors inside the referenced file stay as they are."""
+    try:
+        yield
+    except SpecError as error:
+        if error.field == key:
+            raise SpecError(path, key, error.problem) from None
+        if error.field == "<file>":
+            raise SpecError(path, key, f"{error.where}: {error.problem}") from None
+        raise
+
+
 def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> MotionSequence:
     """Read a `*.seq.toml`, check it against its scene and robot (loaded unless given)."""
     from .robot import load_robot  # robot loading pulls in Pinocchio; keep parsing light
 
     path = Path(path)
     sequence = parse_sequence(path)
-    try:
+    with named_as(path, "environment"):
         scene = scene or load_scene(sequence.environment)
-    except SpecError as error:
-        if error.field == "environment":
-            raise SpecError(path, "environment", error.problem) from None
-        if error.field == "<file>":
-            raise SpecError(path, "environment", f"{error.where}: {error.problem}") from None
-        raise
-    try:
+    with named_as(path, "robot"):
         robot = robot or load_robot(sequence.robot)
-    except SpecError as error:
-        if error.field == "robot":
-            raise SpecError(path, "robot", error.problem) from None
-        if error.field == "<file>":
-            raise SpecError(path, "robot", f"{error.where}: {error.problem}") from None
-        raise
     check_sequence(sequence, scene, robot)
     return sequence
 

@@ -5,12 +5,12 @@ a hypothesis fuzz of the TOML loaders and plan_kinematic (bounded to about a min
 from __future__ import annotations
 
 import functools
-import json
 import math
 import tomllib
 from pathlib import Path
 
 import pytest
+import tomlkit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -25,22 +25,8 @@ ENV = ROOT / "environments/knee_knocker.toml"
 SEQ = ROOT / "environments/sequences/g1_knee_knocker.seq.toml"
 
 
-def value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float) and not math.isfinite(v):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(value(x) for x in v) + "]"
-    return "{" + ", ".join(f"{json.dumps(k)} = {value(x)}" for k, x in v.items()) + "}"
-
-
 def toml(table: dict) -> str:
-    return "".join(f"{json.dumps(k)} = {value(v)}\n" for k, v in table.items())
+    return tomlkit.dumps(table)
 
 
 def changed(base: Path, keys, new) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+from collections import Counter
 
 import pytest
 
@@ -36,7 +37,8 @@ def plans(tmp_path_factory):
     path = tmp_path_factory.mktemp("tamper") / "step.seq.toml"
     path.write_text(step_sequence_toml(robot, scene, step=0.05, durations=DURATIONS, foot="RF"))
     kinematic = plan_kinematic(scene, robot, load_sequence(path, scene, robot))
-    options = DynamicOptions(dt=0.05, max_iterations=120, time_limit_s=60.0, locked_joints=robot.dynamic_locked_joints)
+    options = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.max_iterations": 120, "solver.time_limit_s": 60.0,
+                                        "model.locked_joints": robot.dynamic_locked_joints})
     dynamic = plan_dynamic(kinematic, robot, scene, options)
     return plan_to_dict(kinematic), plan_to_dict(kinematic, dynamic)
 
@@ -222,18 +224,13 @@ def test_the_real_plans_pass(plans, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_kinematic_tamper_corpus_is_rejected(plans, tmp_path):
-    cases = kinematic_tampers(plans[0])
-    results = run_corpus(plans[0], cases, tmp_path)
-    assert len(results) >= 80
-    assert_rejected(results)
-
-
-@pytest.mark.slow
-def test_a_dynamic_tamper_corpus_is_rejected(plans, tmp_path):
-    cases = dynamic_tampers(plans[1])
-    results = run_corpus(plans[1], cases, tmp_path)
-    assert len(results) >= 25
+@pytest.mark.parametrize("which, tampers, at_least", [(0, kinematic_tampers, 80), (1, dynamic_tampers, 25)],
+                         ids=["kinematic", "dynamic"])
+def test_a_tamper_corpus_is_rejected(plans, tmp_path, which, tampers, at_least):
+    cases = tampers(plans[which])
+    results = run_corpus(plans[which], cases, tmp_path)
+    print(f"{len(results)} tampered plans: " + ", ".join(f"{n} {g}" for g, n in Counter(r[2] for r in results).items()))
+    assert len(results) >= at_least
     assert_rejected(results)
 
 
