@@ -227,13 +227,15 @@ def run_case(item: dict, folder: Path, cache: dict) -> dict:
             sequence_path.write_text(toml_text(table))
             sequence = load_sequence(sequence_path, scene, robot)
         else:
+            from planner_core.inputs import read_inputs
             from planner_core.sequence import parse_sequence
 
             parsed = parse_sequence(path)
-            sequence = load_sequence(path, scene if parsed.environment == "knee_knocker" else None,
-                                     robot if parsed.robot == "g1" else None)
-            scene = scene if parsed.environment == "knee_knocker" else load_scene(parsed.environment)
-            robot = robot if parsed.robot == "g1" else load_robot(parsed.robot)
+            if parsed.environment == "knee_knocker" and parsed.robot == "g1":
+                sequence = load_sequence(path, scene, robot)   # the cached ones: same files
+            else:
+                inputs = read_inputs(path)
+                scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
         plan = plan_kinematic(scene, robot, sequence)
         report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
         outcome["result"] = "accepted" if report.passed else "wrong plan"

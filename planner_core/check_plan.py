@@ -17,10 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .checks import Check, Report
-from .plan_io import dynamic_from_dict, kinematic_plan_from_dict, read_plan_document
+from .plan_io import dynamic_from_dict, read_plan_document
 from .reach import reach_polytopes
-from .scene import load_scene
-from .sequence import sequence_from_table
 from .verify import verify_kinematic
 
 #: How far (s, m, -) a file's contact span may differ from the recomputed one and still match.
@@ -40,13 +38,11 @@ class PlanCheck:
 
 def check_plan_file(path: str | Path, robot_path=None) -> PlanCheck:
     """Load what the plan's sequence names and re-run every independent check on the plan file."""
-    from .robot import load_robot
+    from .inputs import load_plan  # loads the robot model (Pinocchio): keep this module light
 
     document = read_plan_document(path)
-    sequence = sequence_from_table(document["sequence"], Path(path))
-    scene = load_scene(sequence.environment)
-    robot = load_robot(sequence.robot, search_path=robot_path)
-    plan = kinematic_plan_from_dict(document, path, scene, robot)
+    loaded = load_plan(document, path, robot_path)
+    plan, scene, robot = loaded.plan, loaded.inputs.scene, loaded.inputs.robot
     labels = label_check(document, robot.name, scene.name)
     kinematic = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
     reports = [("kinematic", Report((labels,) + kinematic.checks))]

@@ -8,7 +8,6 @@ by the robot's ankle height along that surface's normal; `"auto"` knee targets f
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -19,7 +18,7 @@ import numpy as np
 from .errors import SpecError
 from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
-from .scene import MAX_SEEDS, Scene, Start, Surface, check_seed, load_scene, read_start, resolve_environment
+from .scene import MAX_SEEDS, Scene, Start, Surface, check_seed, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
 
 AUTO = "auto"
@@ -298,30 +297,10 @@ def check_target(scene: Scene, robot, target: np.ndarray, where, field: str, fra
     check_seed(grown, target, where=where, field=field, what=f"{frame} target")
 
 
-@contextmanager
-def named_as(path: Path, key: str):
-    """A SpecError about the reference itself (a missing, unreadable or unknown file or name) raised
-    inside becomes one about the sequence's field `key`; errors inside the referenced file stay as they are."""
-    try:
-        yield
-    except SpecError as error:
-        if error.field == key:
-            raise SpecError(path, key, error.problem) from None
-        if error.field == "<file>":
-            raise SpecError(path, key, f"{error.where}: {error.problem}") from None
-        raise
-
-
-def load_sequence(path: str | Path, scene: Scene | None = None, robot=None) -> MotionSequence:
-    """Read a `*.seq.toml`, check it against its scene and robot (loaded unless given)."""
-    from .robot import load_robot  # robot loading pulls in Pinocchio; keep parsing light
-
-    path = Path(path)
-    sequence = parse_sequence(path)
-    with named_as(path, "environment"):
-        scene = scene or load_scene(sequence.environment)
-    with named_as(path, "robot"):
-        robot = robot or load_robot(sequence.robot)
+def load_sequence(path: str | Path, scene: Scene, robot) -> MotionSequence:
+    """Read a `*.seq.toml` and check it against `scene` and `robot` (planner_core.inputs.read_inputs
+    also loads the scene and robot it names)."""
+    sequence = parse_sequence(Path(path))
     check_sequence(sequence, scene, robot)
     return sequence
 

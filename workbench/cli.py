@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from planner_core.errors import PlannerError
 
@@ -61,52 +60,34 @@ def run_serve(args: argparse.Namespace) -> int:
 def serve(sequence: str | None = None, robot: str | None = None, env: str | None = None,
           host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, robot_path: str | None = None,
           workdir: str | None = None, token: bool = True) -> None:
-    """Run the workbench until interrupted (Ctrl-C). `sequence` is a packaged name or a path; with
-    only robot/env a standing one-segment sequence is started (Session.open). Binds `host`
-    (127.0.0.1 by default); only pages of its own origin holding the printed URL's token connect
-    (workbench.security; none needed with `token=False`). Files open and save in `workdir`
-    (default: the current directory)."""
+    """Run the workbench until Ctrl-C or SIGTERM. `sequence` is a packaged name or a path; with only
+    robot/env a standing one-segment sequence is started (Session.open). Binds `host`; only pages of
+    its own origin holding the printed URL's token connect (workbench.security; no token needed with
+    `token=False`). Files open and save in `workdir` (default: the current directory)."""
     from .app import build_app
     from .files import Workspace
+    from .lifetime import serve_until_stopped
     from .security import new_token, start_server
     from .session import Session
 
     workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
-    server = running.server
-    workbench = build_app(server, session, workspace=workspace)
+    workbench = build_app(running.server, session, workspace=workspace)
     print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
           f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        workbench.close()
-        server.stop()
-
-
-def load_inputs(sequence_path: str, robot_path: str | None):
-    """Scene, robot and validated sequence of a sequence file."""
-    from planner_core.robot import load_robot
-    from planner_core.scene import load_scene
-    from planner_core.sequence import load_sequence, parse_sequence
-
-    parsed = parse_sequence(sequence_path)
-    scene = load_scene(parsed.environment)
-    robot = load_robot(parsed.robot, search_path=robot_path)
-    return scene, robot, load_sequence(sequence_path, scene, robot)
+    serve_until_stopped(workbench, running.server)
 
 
 def run_plan(args: argparse.Namespace) -> int:
+    from planner_core.inputs import read_inputs
     from planner_core.kinematic import plan_kinematic
     from planner_core.plan_io import write_plan
     from planner_core.reach import reach_polytopes
     from planner_core.verify import verify_kinematic
 
-    scene, robot, sequence = load_inputs(args.sequence, args.robot_path)
+    inputs = read_inputs(args.sequence, args.robot_path)
+    scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
     plan = plan_kinematic(scene, robot, sequence)
     print(stage_table(plan))
     reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
