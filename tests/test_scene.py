@@ -107,13 +107,13 @@ def test_knee_knocker_obstacles_match_the_spec():
     assert bounds(obstacle(scene, "header").vertices)[0][2] == pytest.approx(1.85, abs=1e-12)
 
 
-def test_knee_knocker_domain_start_and_seeds():
+def test_knee_knocker_domain_and_start():
     scene = load_scene("knee_knocker")
     lower, upper = scene.domain_bounds
     assert np.allclose(lower, [-1.6, -0.8, 0.0], atol=0) and np.allclose(upper, [1.6, 0.8, 2.1], atol=0)
     assert scene.domain.volume == pytest.approx(3.2 * 1.6 * 2.1, rel=1e-12)
     assert np.array_equal(scene.start.xy, [0.0, 0.0]) and scene.start.yaw == 0.0
-    assert [s.tolist() for s in scene.seeds] == [[-0.3, 0.0, 0.8], [0.355, 0.0, 1.0], [0.8, 0.0, 0.8]]
+    assert scene.seeds == ()   # the automatic cover places the seeds it needs (planner_core.free_space)
     assert "knee" in scene.description.lower()
 
 
