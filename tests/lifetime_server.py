@@ -42,9 +42,10 @@ def main() -> None:
     deadline = time.monotonic() + 300.0      # a loaded machine: the worker imports and loads for a while
     while wb.job.state.status != "running" and time.monotonic() < deadline:
         time.sleep(0.05)
-    print(json.dumps({"server": os.getpid(), "worker": wb.job._process.pid, "children": children(os.getpid()),
-                      "status": wb.job.state.status}), flush=True)
-    serve_until_stopped(wb, running.server)
+    info = {"server": os.getpid(), "worker": wb.job._process.pid, "children": children(os.getpid()),
+            "status": wb.job.state.status}
+    # printed once the stop handlers are in place: the test signals as soon as it reads this line
+    serve_until_stopped(wb, running.server, ready=lambda: print(json.dumps(info), flush=True))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import viser
 from planner_core.kinematic import KinematicPlanner
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
-from planner_core.sequence import load_sequence
+from planner_core.sequence import SeedSpec, load_sequence
 from workbench.colors import FRAME_COLORS
 from workbench.scene_view import SceneView
 
@@ -27,8 +27,7 @@ def server():
 
 def test_auto_seeds_are_drawn_in_their_frames_colours_and_go_with_them(server):
     robot = load_robot("g1")
-    seeded = load_scene("knee_knocker")
-    scene = dataclasses.replace(seeded, seeds=())
+    scene = dataclasses.replace(load_scene("knee_knocker"), seeds=())
     sequence = dataclasses.replace(load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", scene, robot), seeds=())
     view = SceneView(server)
     plan = KinematicPlanner(scene, robot).plan(sequence)
@@ -37,8 +36,9 @@ def test_auto_seeds_are_drawn_in_their_frames_colours_and_go_with_them(server):
     assert auto and view.auto_seed_handle is not None
     assert np.allclose(view.auto_seed_handle.points, [s.point for s in auto], atol=1e-3)  # viser sends float16
     assert np.array_equal(view.auto_seed_handle.colors, [FRAME_COLORS[s.frame] for s in auto])
-    # the packaged scene's own seeds connect every leg: no automatic seed, nothing drawn
-    plain = KinematicPlanner(seeded, robot).plan(load_sequence(SEQUENCES / "g1_knee_knocker.seq.toml", seeded, robot))
-    assert not [s for s in plain.seeds if s.origin == "auto"]
+    # given the automatic seeds as the sequence's own, the cover needs none: nothing drawn
+    given = tuple(SeedSpec(s.point, frozenset({s.frame})) for s in auto)
+    plain = KinematicPlanner(scene, robot).plan(dataclasses.replace(sequence, seeds=given))
+    assert {s.origin for s in plain.seeds} == {"sequence"}
     view.draw_plan(plain, plain.sequence)
     assert view.auto_seed_handle is None

@@ -76,9 +76,9 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
     workbench = build_app(running.server, session, workspace=workspace)
-    print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
-          f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    serve_until_stopped(workbench, running.server)
+    serve_until_stopped(workbench, running.server, ready=lambda: print(
+        f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
+        f"files in {workspace.workdir}; Ctrl-C to stop", flush=True))
 
 
 def run_plan(args: argparse.Namespace) -> int:

@@ -11,15 +11,17 @@ import multiprocessing.connection
 import os
 import signal
 import threading
+from collections.abc import Callable
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: exit status of a worker whose server died (128 + SIGHUP, as a shell reports a hang-up)
 ORPHAN_EXIT_CODE = 129
 
 
-def wait_for_stop_signal() -> int:
-    """Block the main thread until one of STOP_SIGNALS arrives; returns its number. The previous
-    handlers are restored, so a second Ctrl-C during shutdown interrupts as usual."""
+def wait_for_stop_signal(ready: Callable[[], None] = lambda: None) -> int:
+    """Block the main thread until one of STOP_SIGNALS arrives; returns its number. `ready` runs once
+    the handlers are in place, so whoever learns from it that the server is up can stop it cleanly.
+    The previous handlers are restored, so a second Ctrl-C during shutdown interrupts as usual."""
     received: list[int] = []
     stopping = threading.Event()
 
@@ -29,6 +31,7 @@ def wait_for_stop_signal() -> int:
 
     previous = {number: signal.signal(number, handler) for number in STOP_SIGNALS}
     try:
+        ready()
         while not stopping.wait(0.5):
             pass
     finally:
@@ -37,10 +40,11 @@ def wait_for_stop_signal() -> int:
     return received[0]
 
 
-def serve_until_stopped(workbench, server) -> None:
-    """Run until a stop signal, then end the dynamic job, the re-plan worker and the server."""
+def serve_until_stopped(workbench, server, ready: Callable[[], None] = lambda: None) -> None:
+    """Announce with `ready` and run until a stop signal, then end the dynamic job, the re-plan worker
+    and the server."""
     try:
-        wait_for_stop_signal()
+        wait_for_stop_signal(ready)
     finally:
         workbench.close()
         server.stop()
