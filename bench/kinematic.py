@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import tempfile
 import time
@@ -159,7 +158,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--doors", action="store_true", help="the generated door family instead (G1, no seeds)")
     parser.add_argument("--door", nargs="+", default=None, help="with --doors: only these doors (e.g. door_s35_w65_h175)")
-    parser.add_argument("--robot-path", default=os.environ.get("MCPLAN_ROBOT_PATH", str(Path(__file__).resolve().parents[2] / "shared" / "robots")))
+    parser.add_argument("--robot-path", default=None, help="model search path (default: $MCPLAN_ROBOT_PATH)")
     args = parser.parse_args()
     if args.doors:
         print(json.dumps(bench_doors(args.repeats, args.door), indent=2))

@@ -5,12 +5,12 @@ a hypothesis fuzz of the TOML loaders and plan_kinematic (bounded to about a min
 from __future__ import annotations
 
 import functools
-import json
 import math
 import tomllib
 from pathlib import Path
 
 import pytest
+import tomlkit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -26,22 +26,8 @@ ENV = ROOT / "environments/knee_knocker.toml"
 SEQ = ROOT / "environments/sequences/g1_knee_knocker.seq.toml"
 
 
-def value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float) and not math.isfinite(v):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(value(x) for x in v) + "]"
-    return "{" + ", ".join(f"{json.dumps(k)} = {value(x)}" for k, x in v.items()) + "}"
-
-
 def toml(table: dict) -> str:
-    return "".join(f"{json.dumps(k)} = {value(v)}\n" for k, v in table.items())
+    return tomlkit.dumps(table)
 
 
 def changed(base: Path, keys, new) -> dict:
@@ -143,6 +129,27 @@ def test_a_start_at_the_domain_edge_is_a_spec_error(tmp_path, owner, g1):
     sequence.write_text(toml(seq_table))
     where = environment if owner == "environment" else sequence
     refused(lambda p: load_sequence(sequence, load_scene(environment), g1), where, "start.xy")
+
+
+ROBOT = ROOT / "robots/g1.toml"
+
+
+@pytest.mark.parametrize("keys, new, field", [
+    (["description"], 3, "description"), (["description"], {"a": 1}, "description"),
+    (["reach", "samples"], 10 ** 9, "reach.samples"), (["reach", "planes"], 2 ** 63, "reach.planes"),
+    (["frames", "T"], "root_joint", "frames.T"), (["frames", "T"], "universe", "frames.T"),
+    (["frames", "RF"], "left_ankle_pitch_link", "frames.RF"),
+])
+def test_robot_values_accepted_before_are_refused(tmp_path, keys, new, field):
+    path = tmp_path / "r.toml"
+    path.write_text(toml(changed(ROBOT, keys, new)))
+    refused(load_robot, path, field)
+
+
+def test_a_huge_robot_name_is_a_spec_error():
+    with pytest.raises(SpecError, match="no packaged robot") as info:
+        load_robot("r" * 100_000)
+    assert info.value.field == "robot" and len(str(info.value)) < 1000
 
 
 # ------------------------------------------------------------------ the plan-time guard

@@ -7,6 +7,7 @@ import sys
 
 from planner_core.errors import PlannerError
 
+from .simulate_command import add_simulate_command
 from .sweep_commands import add_sweep_commands
 
 DEFAULT_HOST = "127.0.0.1"
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     reach.add_argument("--robot-path", default=None, help="model search path (colon-separated), as $MCPLAN_ROBOT_PATH")
     reach.set_defaults(handler=run_reach)
     add_sweep_commands(commands)
+    add_simulate_command(commands)
     return parser
 
 
@@ -74,9 +76,9 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
     workbench = build_app(running.server, session, workspace=workspace)
-    print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
-          f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
-    serve_until_stopped(workbench, running.server)
+    serve_until_stopped(workbench, running.server, ready=lambda: print(
+        f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
+        f"files in {workspace.workdir}; Ctrl-C to stop", flush=True))
 
 
 def run_plan(args: argparse.Namespace) -> int:

@@ -28,6 +28,9 @@ class SweepPanel:
             self.points.on_update(lambda _: self.on_point())
             self.info = gui.add_markdown("")
 
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.wb.set_status(text, error)
+
     @guarded
     def on_open(self) -> None:
         out = self.wb.editor.files.workspace.for_folder(self.folder.value)
