@@ -39,18 +39,6 @@ TOL_PALM_ANGLE = math.radians(15.0)   # rad between the patch's normal and the s
 CARRYING_FORCE = 1.0
 
 
-def _subtree(model: pin.Model, joint: int) -> set[int]:
-    return {j for j in range(model.njoints) if _descends(model, j, joint)}
-
-
-def _descends(model: pin.Model, j: int, ancestor: int) -> bool:
-    while j > 0:
-        if j == ancestor:
-            return True
-        j = model.parents[j]
-    return False
-
-
 def _visual_hulls(robot):
     """(joint, placement, coal.Convex, name) per visual mesh: each mesh's own convex hull."""
     out = []
@@ -92,7 +80,7 @@ def _touching(robot, model, scene, contacts) -> set[tuple[int, int]]:
             obstacles += [i for i, o in enumerate(scene.obstacles) if np.max(o.vertices @ surface.normal) >= level
                           and np.min(o.vertices @ surface.normal) < level]
         joint = model.frames[robot.contact_frame_id(frame)].parentJoint
-        for j in _subtree(model, joint):
+        for j in model.subtrees[joint]:
             pairs.update((j, i) for i in obstacles if i is not None)
     return pairs
 
@@ -105,7 +93,7 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
     floors = [s for s in scene.surfaces if surface_obstacle(scene, s) is None]
     collision = [(s.joint, s.placement, s.shape, s.name) for s in robot_shapes(robot)]
     visual = _visual_hulls(robot)
-    hand_joints = {h: _subtree(model, model.frames[robot.contact_frame_id(h)].parentJoint) for h in ("LH", "RH")}
+    hand_joints = {h: set(model.subtrees[model.frames[robot.contact_frame_id(h)].parentJoint]) for h in ("LH", "RH")}
     clear, clear_at = math.inf, ""
     contact_depth, contact_at = 0.0, ""
     visual_depth, visual_at = 0.0, ""

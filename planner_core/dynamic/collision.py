@@ -60,7 +60,7 @@ def pair_lower_bounds(layout: "ProblemLayout", node, pairs) -> np.ndarray:
         if hand not in node.contacts or hand not in layout.robot.hand_patches:
             continue
         held = surface_obstacle(layout.scene, layout.kin.planned.contacts[node.segment][hand])
-        joints = subtree(model, model.frames[layout.contact_ids[hand]].parentJoint)
+        joints = set(model.subtrees[model.frames[layout.contact_ids[hand]].parentJoint])
         for index, (shape, obstacle) in enumerate(pairs):
             if obstacle == held and layout.shapes[shape].joint in joints:
                 bounds[index] = HOLD_BOUND
