@@ -82,7 +82,7 @@ class ContactFigures(NamedTuple):
     drift_where: str
     sole_height: float    # m: sole centre from its surface plane
     sole_tilt: float      # rad: sole normal from its surface normal
-    hand_force: float = float("inf")   # N: least normal force of a hand in contact
+    hand_force: float = float("inf")   # N: least normal force of a hand in contact (not at the knot it lets go)
     hand_force_where: str = ""
 
 
@@ -145,7 +145,8 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: f
             fn = float(wrench[:3] @ normal)
             ft = float(np.linalg.norm(wrench[:3] - fn * normal))
             worst["friction"] = max(worst["friction"], max(0.0, ft - friction_share * span["mu"] * fn, -fn) / weight)
-            if frame in HANDS and fn < hand[0]:
+            lifting = t[k] >= span["t1"] - TIME_TOL and span["t1"] < t[-1] - TIME_TOL   # at t1 the frame lifts off
+            if frame in HANDS and fn < hand[0] and not lifting:
                 hand = (fn, f"{frame} at t={t[k]:.2f} s")
             c = (_foot(robot, data, soles[frame], wrench, span, frame, cop_share) if frame in FEET
                  else _hand(robot, model, data, frame))
@@ -154,7 +155,7 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: f
             moved = float(np.linalg.norm(c.point - starts.setdefault((frame, span["t0"]), c.point)))
             if moved > drift:
                 drift, where = moved, f"{frame} at t={t[k]:.2f} s"
-            if t[k] < span["t1"] - TIME_TOL or span["t1"] >= t[-1] - TIME_TOL:   # at t1 the frame lifts off
+            if not lifting:
                 worst["slip"] = max(worst["slip"], c.speed)
     return ContactFigures(drift=drift, drift_where=where, hand_force=hand[0], hand_force_where=hand[1], **worst)
 

@@ -3,8 +3,9 @@
 Two geometries, both posed with Pinocchio at the knots and every knots.SAMPLE_SPACING_S between them:
 - the robot's collision geometry (collision_shapes.robot_shapes, what the planner avoids with): every
   link keeps `clearance_margin` from every obstacle, but the links in contact with what they touch
-  (a foot's links on the obstacle it stands on, a holding hand's links on the obstacle it holds),
-  which may not go deeper than TOL_CONTACT_DEPTH into it;
+  (a foot's links on the obstacle it stands on, a holding hand's links on the obstacle it holds,
+  from the knot before the contact begins to the knot after it ends), which may not go deeper than
+  TOL_CONTACT_DEPTH into it;
 - the visual meshes, each as its own convex hull (coal, not decimated; never used by the planner):
   no link deeper than TOL_VISUAL_DEPTH in an obstacle or below an unbounded floor surface, and every
   hand that carries force within TOL_HAND_GAP of the obstacle it pushes on.
@@ -24,6 +25,7 @@ import pinocchio as pin
 from .checks import Check
 from .collision_shapes import obstacle_shapes, robot_shapes
 from .knots import SAMPLE_SPACING_S, along
+from .robot.joints import moved_by
 from .scene import Surface
 from .surfaces import surface_obstacle
 
@@ -59,11 +61,17 @@ def _distances(shape, placement: pin.SE3, obstacles) -> list[tuple[str, float]]:
             for name, obstacle in obstacles]
 
 
-def _contacts_at(spans, scene, time):
-    """{frame: (span, Surface)} of the contacts active at `time`."""
+def _contacts_at(spans, scene, time, knots: np.ndarray | None = None):
+    """{frame: Surface} of the contacts active at `time`; with `knots`, a contact counts from the knot
+    before its t0 to the knot after its t1 (the approach and the leaving, where a link must come
+    closer than any clearance to touch)."""
     out = {}
     for span in spans:
-        if span["t0"] - 1e-9 <= time <= span["t1"] + 1e-9:
+        t0, t1 = span["t0"], span["t1"]
+        if knots is not None:
+            t0 = float(knots[max(int(np.searchsorted(knots, t0 - 1e-9)) - 1, 0)])
+            t1 = float(knots[min(int(np.searchsorted(knots, t1 + 1e-9)), len(knots) - 1)])
+        if t0 - 1e-9 <= time <= t1 + 1e-9:
             out[span["frame"]] = Surface(span.get("surface", ""), np.asarray(span["point"], dtype=float),
                                          np.asarray(span["normal"], dtype=float))
     return out
@@ -79,8 +87,7 @@ def _touching(robot, model, scene, contacts) -> set[tuple[int, int]]:
             level = float(surface.point @ surface.normal) - 1e-3
             obstacles += [i for i, o in enumerate(scene.obstacles) if np.max(o.vertices @ surface.normal) >= level
                           and np.min(o.vertices @ surface.normal) < level]
-        joint = model.frames[robot.contact_frame_id(frame)].parentJoint
-        for j in model.subtrees[joint]:
+        for j in moved_by(model, robot.contact_frame_id(frame)):
             pairs.update((j, i) for i in obstacles if i is not None)
     return pairs
 
@@ -93,7 +100,7 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
     floors = [s for s in scene.surfaces if surface_obstacle(scene, s) is None]
     collision = [(s.joint, s.placement, s.shape, s.name) for s in robot_shapes(robot)]
     visual = _visual_hulls(robot)
-    hand_joints = {h: set(model.subtrees[model.frames[robot.contact_frame_id(h)].parentJoint]) for h in ("LH", "RH")}
+    hand_joints = {h: moved_by(model, robot.contact_frame_id(h)) for h in ("LH", "RH")}
     clear, clear_at = math.inf, ""
     contact_depth, contact_at = 0.0, ""
     visual_depth, visual_at = 0.0, ""
@@ -101,7 +108,7 @@ def contact_checks(robot, scene, model: pin.Model, t: np.ndarray, q: np.ndarray,
     for time, configuration in along(model, t, q, SAMPLE_SPACING_S):
         pin.forwardKinematics(model, data, configuration)
         contacts = _contacts_at(spans, scene, time)
-        touching = _touching(robot, model, scene, contacts)
+        touching = _touching(robot, model, scene, _contacts_at(spans, scene, time, t))
         k = int(np.argmin(np.abs(t - time)))
         for joint, placement, shape, name in collision:
             M = data.oMi[joint] * placement

@@ -29,7 +29,7 @@ from ..collision_shapes import obstacle_shapes, robot_shapes
 from ..motion_metrics import PlanKnots, min_clearance
 from .collision import pair_distances, pairs_at, pairs_within
 from .extract import contact_spans, knots_from_solution, report_figures
-from .initial import ik_configurations, ik_guess, static_guess
+from .initial import ik_configurations, ik_guess, static_guess, with_patch_rotations
 from .locked import full_joint_values, full_knots
 from .options import DEFAULT_FRICTION, DynamicOptions, DynamicWeights
 from .layout import ProblemLayout, make_layout
@@ -106,6 +106,7 @@ def plan_dynamic(kin_plan, robot, scene, options: DynamicOptions | None = None, 
     shapes = robot_shapes(planning) if scene.obstacles else ()     # for every problem and the report
     layouts = {solver: make_layout(kin_plan, planning, scene, options, solver, shapes) for solver in _solvers(options)}
     configurations = ik_configurations(next(iter(layouts.values()))) if need_ik else None
+    layouts = {solver: with_patch_rotations(layout, configurations) for solver, layout in layouts.items()}
     build_seconds = time.perf_counter() - started      # the layouts and the IK guess so far
 
     def start(solver: str, guess: str):

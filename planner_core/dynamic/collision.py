@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..frames import FEET, HANDS
+from ..robot.joints import limb_joints, moved_by
 from ..surfaces import surface_obstacle
 
 try:
@@ -53,17 +54,20 @@ HOLD_BOUND = -0.002
 
 def pair_lower_bounds(layout: "ProblemLayout", node, pairs) -> np.ndarray:
     """Per (shape, obstacle) pair, the distance (m) below which its barrier acts at `node`:
-    collision.margin, or HOLD_BOUND for the shapes of a hand holding that obstacle with its patch."""
-    bounds = np.full(len(pairs), layout.options.collision.margin)
-    model = layout.model
+    collision.margin; for a hand holding an obstacle with its patch, HOLD_BOUND for the hand's shapes
+    and collision.held_margin for the rest of its arm's, on that obstacle."""
+    options = layout.options.collision
+    bounds = np.full(len(pairs), options.margin)
+    model, ids = layout.model, layout.contact_ids
     for hand in HANDS:
         if hand not in node.contacts or hand not in layout.robot.hand_patches:
             continue
         held = surface_obstacle(layout.scene, layout.kin.planned.contacts[node.segment][hand])
-        joints = set(model.subtrees[model.frames[layout.contact_ids[hand]].parentJoint])
+        own, arm = moved_by(model, ids[hand]), limb_joints(model, ids[hand], ids["RH" if hand == "LH" else "LH"])
         for index, (shape, obstacle) in enumerate(pairs):
-            if obstacle == held and layout.shapes[shape].joint in joints:
-                bounds[index] = HOLD_BOUND
+            joint = layout.shapes[shape].joint
+            if obstacle == held and joint in arm:
+                bounds[index] = HOLD_BOUND if joint in own else min(options.held_margin, options.margin)
     return bounds
 
 
@@ -102,7 +106,7 @@ def pair_distances(layout: "ProblemLayout", configurations) -> list:
     probe = distance_residual(layout.state, layout.nu, layout.shapes, layout.obstacles, everything)
     shape_of = np.array([i for i, _ in everything])
     obstacle_of = np.array([j for _, j in everything])
-    below = {f: set(model.subtrees[model.frames[layout.robot.frame_ids[f]].parentJoint]) for f in FEET}   # the foot's own links
+    below = {f: moved_by(model, layout.robot.frame_ids[f]) for f in FEET}   # the foot's own links
     foot_shapes = {f: np.array([s.joint in below[f] for s in layout.shapes]) for f in FEET}
     # a sole resting on an obstacle's top is the contact, not a collision
     resting = {(j, foot): foot_shapes[foot][shape_of] & supports(layout.scene, surface)[obstacle_of]

@@ -178,10 +178,7 @@ def track_weight(ctx: NodeContext, frame: str, terminal: bool) -> float:
 def tracking(costs: NodeCosts, ctx: NodeContext, terminal: bool = False) -> None:
     layout, node, w = ctx.layout, ctx.node, ctx.layout.options.weights
     frame_ids = layout.robot.frame_ids
-    # a hand holding with its patch: its frame, patch depth behind the patch along the normal, at its
-    # reference too, so that the patch's normal opposes the surface's (error ≈ depth × angle)
-    aligned = [(hand, w.hand_alignment) for hand in HANDS if hand in node.contacts and hand in layout.robot.hand_patches]
-    tracked = [(frame, track_weight(ctx, frame, terminal)) for frame in FRAMES if frame not in node.contacts] + aligned
+    tracked = [(frame, track_weight(ctx, frame, terminal)) for frame in FRAMES if frame not in node.contacts]
     if tracked:   # one stacked residual, the frames' weights in its activation (see _frames.cpp)
         residual = _frames.FrameTranslationsResidual(layout.state, costs.nu, [frame_ids[f] for f, _ in tracked],
                                                       np.concatenate([ctx.reference(f) for f, _ in tracked]))
@@ -192,6 +189,19 @@ def tracking(costs: NodeCosts, ctx: NodeContext, terminal: bool = False) -> None
             costs.add(f"rotation_{foot}", residual, w.foot_rotation)
     residual = crocoddyl.ResidualModelFrameRotation(layout.state, frame_ids["T"], layout.rotation0["T"], costs.nu)
     costs.add("rotation_T", residual, w.torso_rotation)
+
+
+def palm_alignment(costs: NodeCosts, ctx: NodeContext) -> None:
+    """A hand holding with its contact patch: the patch's normal against the surface's. The residual is
+    the patch frame's rotation error from layout.patch_rotations (rad, in that reference's axes), its
+    spin about the normal left free (weight 0)."""
+    layout = ctx.layout
+    for hand in HANDS:
+        if hand in ctx.node.contacts and hand in layout.patch_rotations:
+            residual = crocoddyl.ResidualModelFrameRotation(layout.state, layout.contact_ids[hand],
+                                                            layout.patch_rotations[hand][ctx.index], costs.nu)
+            costs.add(f"palm_{hand}", residual, layout.options.weights.hand_alignment,
+                      crocoddyl.ActivationModelWeightedQuad(np.array([1.0, 1.0, 0.0])))
 
 
 def control(costs: NodeCosts, ctx: NodeContext) -> None:

@@ -13,6 +13,10 @@ ik:     every node's configuration solves the inverse kinematics of the Bézier 
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+from types import MappingProxyType
+
 import numpy as np
 import pinocchio as pin
 
@@ -53,6 +57,40 @@ def patch_references(layout) -> dict[str, np.ndarray]:
         normals = np.array([held[int(np.argmin(np.abs(times - node.t)))][1] for node in layout.nodes])
         out[hand] = layout.references[hand] - patch.depth * normals
     return out
+
+
+def with_patch_rotations(layout, configurations: np.ndarray | None):
+    """`layout` with its patch_rotations: at each node where a hand holds with its contact patch, the
+    patch frame's rotation in `configurations` (one q per node; the start's where None) turned the
+    least way that puts its normal (z) against the held surface's; its spin is the guess's."""
+    model = layout.model
+    data = model.createData()
+    rotations = {}
+    for hand in layout.robot.hand_patches:
+        held = [k for k, node in enumerate(layout.nodes) if hand in node.contacts]
+        if not held:
+            continue
+        out = np.repeat(np.eye(3)[None], len(layout.nodes), axis=0)
+        for k in held:
+            q = layout.x0[:model.nq] if configurations is None else configurations[k]
+            pin.framesForwardKinematics(model, data, q)
+            current = data.oMf[layout.contact_ids[hand]].rotation
+            target = -np.asarray(layout.kin.planned.contacts[layout.nodes[k].segment][hand].normal, dtype=float)
+            out[k] = turning(current[:, 2], target) @ current
+        rotations[hand] = out
+    return replace(layout, patch_rotations=MappingProxyType(rotations))
+
+
+def turning(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The least rotation taking unit vector `a` to unit vector `b` (about a ⨯ b; about any axis
+    normal to `a` when they are opposite)."""
+    axis = np.cross(a, b)
+    if np.linalg.norm(axis) < 1e-9:
+        if a @ b > 0.0:
+            return np.eye(3)
+        axis = np.cross(a, np.eye(3)[int(np.argmin(np.abs(a)))])
+    angle = math.atan2(np.linalg.norm(axis), float(a @ b))
+    return pin.exp3(angle * axis / np.linalg.norm(axis))
 
 
 def states_from_configurations(dp, configurations: np.ndarray) -> list[np.ndarray]:

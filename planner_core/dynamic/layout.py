@@ -7,7 +7,7 @@ by problem.build.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping, NamedTuple
 
@@ -59,6 +59,9 @@ class ProblemLayout:
     boxes: Mapping[str, tuple[np.ndarray, np.ndarray]]   # frame -> (lo, hi) per node, inside its regions
     surface_rotations: Mapping[tuple, np.ndarray]        # surface normal -> surface_rotation at the start's yaw
     weight_scale: float                       # 1 / (m g)²: force residuals relative to body weight
+    #: hand with a contact patch -> (len(nodes) × 3 × 3) the patch frame's reference rotation at the
+    #: nodes where it holds (initial.with_patch_rotations; identity elsewhere)
+    patch_rotations: Mapping[str, np.ndarray] = field(default_factory=lambda: MappingProxyType({}))
 
     @property
     def nu(self) -> int:

@@ -21,6 +21,7 @@ from . import costs as families
 from .collision import pairs_at
 from .contacts import contact_models, impulse_models
 from .costs import NodeContext, NodeCosts, set_cost_weight
+from .initial import with_patch_rotations
 from .layout import ProblemLayout, make_layout
 from .nodes import Node
 from .options import DynamicOptions
@@ -80,6 +81,7 @@ def node_model(ctx: NodeContext):
     terminal = node.kind == "terminal"
     costs = NodeCosts(layout.state, layout.nu)
     families.tracking(costs, ctx, terminal=terminal)
+    families.palm_alignment(costs, ctx)
     families.limits(costs, ctx)
     families.contact_costs(costs, ctx, forces=not terminal)
     if terminal:
@@ -139,5 +141,5 @@ def build_problem(kin_plan, robot, scene, options: DynamicOptions, collision_con
                   method: str = "boxfddp") -> DynamicProblem:
     """The shooting problem (see the module docstring); `collision_configurations` (one q per node)
     choose which collision pairs get a barrier at which knot."""
-    layout = make_layout(kin_plan, robot, scene, options, method)
+    layout = with_patch_rotations(make_layout(kin_plan, robot, scene, options, method), collision_configurations)
     return build(layout, pairs_at(layout, collision_configurations))

@@ -117,3 +117,16 @@ def _override_rate_limits(fields: Fields, key: str, attribute: str, plausible: t
                 f"joint {model.names[joint_id]!r} has {key} limit {value:g} {unit} in the model, outside the "
                 f"plausible range ({low:g}, {high:g}); give its real value in [limits].{key}",
             )
+
+
+def moved_by(model: pin.Model, frame_id: int) -> frozenset[int]:
+    """Joints (model indices) whose links move with frame `frame_id`'s link: its parent joint's subtree."""
+    return frozenset(model.subtrees[model.frames[frame_id].parentJoint])
+
+
+def limb_joints(model: pin.Model, frame_id: int, other_frame_id: int) -> frozenset[int]:
+    """Joints of the limb that carries frame `frame_id` and not frame `other_frame_id` (a hand's whole
+    arm, given the other hand: G1's from the shoulder pitch on)."""
+    other = set(model.supports[model.frames[other_frame_id].parentJoint])
+    root = next(j for j in model.supports[model.frames[frame_id].parentJoint] if j not in other)
+    return frozenset(model.subtrees[root])
