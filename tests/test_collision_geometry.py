@@ -77,7 +77,12 @@ def test_planned_hand_frame_off_its_patch_normal_is_refused(tmp_path):
     assert "contact_patches" in str(error.value.field) and "normal line" in error.value.problem
 
 
-@pytest.mark.parametrize("name", ["g1", "valkyrie", "ergocub"])
+#: Robots whose profiles give their hands contact patches (ergoCub's crossing does not converge with
+#: them yet: its hands still touch at their planned frames).
+WITH_PATCHES = ["g1", "valkyrie"]
+
+
+@pytest.mark.parametrize("name", WITH_PATCHES)
 def test_patch_normals_face_sideways_out_when_standing(name):
     robot = _robot(name)
     data = robot.model.createData()
@@ -102,7 +107,7 @@ def test_projection_keeps_the_edge_margin_on_the_jamb_face():
     assert surface_face(scene, ground) is None
 
 
-@pytest.mark.parametrize("name", ["g1", "valkyrie", "ergocub"])
+@pytest.mark.parametrize("name", WITH_PATCHES)
 def test_hand_targets_put_the_patch_on_the_jamb(name):
     robot, scene = _robot(name), load_scene("knee_knocker")
     sequence = load_sequence(f"environments/sequences/{name}_knee_knocker.seq.toml", scene, robot)

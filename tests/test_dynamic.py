@@ -25,6 +25,10 @@ DURATIONS = (0.6, 0.7, 0.6, 0.7, 0.6)
 OPTIONS = DynamicOptions().updated({"discretisation.dt": 0.05, "solver.max_iterations": 120, "solver.time_limit_s": 40.0})
 
 
+#: The joints the solve holds still: G1's wrists, on this step with no hand contact.
+HELD = tuple(f"{side}_wrist_{axis}_joint" for side in ("left", "right") for axis in ("roll", "pitch", "yaw"))
+
+
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     robot = load_robot("g1")
@@ -38,7 +42,7 @@ def setup(tmp_path_factory):
 def solved(setup):
     robot, scene, kin = setup
     history = []
-    options = OPTIONS.updated({"model.locked_joints": robot.dynamic_locked_joints})   # the wrists, as by default
+    options = OPTIONS.updated({"model.locked_joints": HELD})   # the wrists held: a hand touching nothing needs none
     plan = plan_dynamic(kin, robot, scene, options, progress=lambda i, c, g: history.append((i, c, g)))
     return plan, history
 
@@ -128,7 +132,7 @@ def test_locked_joints_are_back_in_the_plan_at_rest_with_their_holding_torques(s
     plan, _ = solved
     assert plan.joint_names == robot.joint_names and plan.q.shape[1] == robot.model.nq
     assert plan.tau.shape[1] == len(robot.joint_names) == len(plan.armature)
-    locked = [robot.joint_names.index(j) for j in robot.dynamic_locked_joints]
+    locked = [robot.joint_names.index(j) for j in HELD]
     assert np.all(plan.q[:, 7 + np.array(locked)] == robot.q0[7 + np.array(locked)])
     assert np.all(plan.v[:, 6 + np.array(locked)] == 0.0)
     # a free hand (no contact here) hangs from its wrist: at the stillest knot its holding torque is

@@ -128,11 +128,11 @@ def test_paper_foot_frame_is_rejected(tmp_path):
 
 
 def test_unknown_frame_lists_closest_model_frames(tmp_path):
-    path = profile_copy(tmp_path, "g1", lambda t: replace_once(t, 'LH = "left_rubber_hand"', 'LH = "left_rubber_hnd"'))
+    path = profile_copy(tmp_path, "g1", lambda t: replace_once(t, 'T = "torso_link"', 'T = "torso_lnk"'))
     with pytest.raises(SpecError) as error:
         load_robot(path)
-    assert error.value.field == "frames.LH"
-    assert "left_rubber_hand" in error.value.problem and "closest model frame names" in error.value.problem
+    assert error.value.field == "frames.T"
+    assert "torso_link" in error.value.problem and "closest model frame names" in error.value.problem
 
 
 @pytest.mark.parametrize(
@@ -227,15 +227,16 @@ def _geometry_placements(robot) -> list:
     return list(geometry_data.oMg)
 
 
-def test_g1_profile_locks_the_wrists_for_the_dynamic_stage(robots):
-    robot = robots("g1")
-    assert len(robot.dynamic_locked_joints) == 6 and all("wrist" in j for j in robot.dynamic_locked_joints)
+def test_valkyrie_profile_holds_its_neck_for_the_dynamic_stage(robots):
+    robot = robots("valkyrie")
+    assert robot.dynamic_locked_joints and all("Neck" in j or "neck" in j for j in robot.dynamic_locked_joints)
     assert set(robot.dynamic_locked_joints) <= set(robot.joint_names)     # the kinematic model keeps them
+    assert not robots("g1").dynamic_locked_joints      # G1's wrists turn its hand patches to the jambs
 
 
 def test_bad_dynamic_locked_joints_are_named(tmp_path, robots):
-    path = profile_copy(tmp_path, "g1", lambda t: replace_once(t, 'dynamic_locked_joints = ["*_wrist_*"]',
-                                                               'dynamic_locked_joints = ["*_wirst_*"]'))
+    path = profile_copy(tmp_path, "g1", lambda t: replace_once(t, 'model = "example-robot-data:g1"',
+                                                               'model = "example-robot-data:g1"\ndynamic_locked_joints = ["*_wirst_*"]'))
     with pytest.raises(SpecError) as error:
         load_robot(path)
     assert error.value.field == "dynamic_locked_joints" and "*_wirst_*" in error.value.problem
