@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -32,7 +33,8 @@ from planner_core.robot import load_robot  # noqa: E402
 from planner_core.scene import load_scene  # noqa: E402
 from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout  # noqa: E402
 
-SEQUENCES = ("g1_knee_knocker", "valkyrie_knee_knocker", "ergocub_knee_knocker", "g1_high_step_rail", "g1_duck_beam")
+SEQUENCES = ("g1_knee_knocker", "valkyrie_knee_knocker", "ergocub_knee_knocker", "g1_high_step_rail", "g1_duck_beam",
+             "talos_knee_knocker")
 SLIP_BAR, PENETRATION_BAR, WALL_BAR = 0.02, 0.01, 60.0
 
 
@@ -53,10 +55,11 @@ def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict
     document = read_plan_document(path)
     plan = DynamicPlan.from_json_dict(document["dynamic"])
     robot, scene = load_robot(plan.robot, search_path=robot_path), load_scene(plan.environment)
-    walls, first = [], None
+    walls, loads, first = [], [], None
     for _ in range(repeat):
         rollout = simulate(plan, robot, scene)
         walls.append(rollout.wall_seconds)
+        loads.append(os.getloadavg()[0])
         first = first or rollout
     summary = summarise(first, plan, robot, scene)
     with tempfile.TemporaryDirectory() as out:
@@ -66,12 +69,30 @@ def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict
     return {
         "sequence": sequence, "plan_status": plan.status, **summary.to_json_dict(),
         "wall_median_s": wall, "walls_s": walls, "realtime_ratio_median": wall / summary.simulated_seconds,
+        "load_average_1min": loads,
         "replay_max_qpos_error": check.max_qpos_error, "replay_max_qvel_error": check.max_qvel_error,
         "bars": {"crossed": summary.crossed, "slip": summary.max_slip_m <= SLIP_BAR,
                  "penetration": summary.max_penetration_m <= PENETRATION_BAR,
                  "replay": check.max_qpos_error == 0.0 and check.max_qvel_error == 0.0,
                  "wall_15s": wall * 15.0 / summary.simulated_seconds <= WALL_BAR},
     }
+
+
+def table(results: list[dict]) -> str:
+    """The per-sequence figures as a Markdown table (the load average is the 1-minute one after each
+    repeat: the wall times are only comparable at a similar load)."""
+    rows = ["| sequence | crossed | fell at | max slip | max penetration | wall / simulated | 15 s rollout | load |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        if "error" in r:
+            rows.append(f"| {r['sequence']} | {r['error']} | | | | | | |")
+            continue
+        fell = "-" if r["fell"] is None else f"{r['fell']:.2f} s"
+        rows.append(f"| {r['sequence']} | {'yes' if r['crossed'] else 'no'} ({r['status']}) | {fell} | "
+                    f"{100 * r['max_slip_m']:.1f} cm | {1000 * r['max_penetration_m']:.1f} mm | "
+                    f"{r['wall_median_s']:.1f} s / {r['simulated_seconds']:.1f} s ({r['realtime_ratio_median']:.2f}x) | "
+                    f"{15.0 * r['realtime_ratio_median']:.0f} s | {', '.join(f'{x:.1f}' for x in r['load_average_1min'])} |")
+    return "\n".join(rows)
 
 
 def main() -> int:
@@ -96,6 +117,7 @@ def main() -> int:
               f"replay error {result['replay_max_qpos_error']:.1e}; bars {result['bars']}")
         for event in result["events"]:
             print(f"    {event}")
+    print(table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0

@@ -69,8 +69,12 @@ def penetration(data: mujoco.MjData, geoms: GeomMap) -> float:
     """The deepest robot–scene contact of the last step (m, 0 if none)."""
     if data.ncon == 0:
         return 0.0
-    robot, _ = _robot_contacts(data, geoms)
-    return float(max(0.0, -data.contact.dist[robot].min())) if len(robot) else 0.0
+    return _deepest(data, _robot_contacts(data, geoms)[0])
+
+
+def _deepest(data: mujoco.MjData, contacts: np.ndarray) -> float:
+    """The deepest penetration (m, >= 0) among the contacts with these indices."""
+    return float(max(0.0, -data.contact.dist[contacts].min())) if len(contacts) else 0.0
 
 
 def measure_touches(model: mujoco.MjModel, data: mujoco.MjData, geoms: GeomMap, forces: bool = True) -> Touches:
@@ -89,7 +93,7 @@ def measure_touches(model: mujoco.MjModel, data: mujoco.MjData, geoms: GeomMap, 
             on_robot = data.contact.frame[i].reshape(3, 3).T @ wrench[:3]
             # MuJoCo's contact force acts on geom2 (its normal points from geom1 to geom2)
             force[frame] += on_robot if geoms.owner[data.contact.geom[i, 1]] != -2 else -on_robot
-    return Touches(points, force, penetration(data, geoms))
+    return Touches(points, force, _deepest(data, robot))
 
 
 def planned_gaps(model: mujoco.MjModel, geoms: GeomMap, spans, surface_geom: dict, configuration) -> list[float]:
@@ -124,13 +128,15 @@ class Phase:
 @dataclass
 class ContactSwitch:
     """The controller's contact set over time (see the module docstring). `gaps` lists the
-    planned_gaps of `reference.contacts`, in order."""
+    planned_gaps of `reference.contacts`, in order; `ramp` (s) is the time over which a contact's
+    normal-force cap rises from 0 to the robot's weight after its touchdown."""
 
     reference: object
     window: float
     speed: float
     depth: float
     gaps: list
+    ramp: float = 0.0
     release: float = 0.05
     phases: dict = field(default_factory=dict)
 
@@ -188,7 +194,8 @@ class ContactSwitch:
         for frame in self.phases:
             phase = self.on_time(frame, t)
             if phase is not None:
-                out.append(ActiveContact(frame, np.asarray(phase.span.normal), phase.span.mu, phase.point))
+                load = 1.0 if phase.span.t0 <= 0.0 or self.ramp <= 0.0 else min(1.0, max(t - phase.since, 0.0) / self.ramp)
+                out.append(ActiveContact(frame, np.asarray(phase.span.normal), phase.span.mu, phase.point, max(load, 1e-3)))
         return out
 
     def search_offsets(self, t: float) -> dict:

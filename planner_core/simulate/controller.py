@@ -35,12 +35,15 @@ INFINITY = 1e20
 @dataclass(frozen=True, eq=False)
 class ActiveContact:
     """A contact the controller uses: frame, surface normal and μ, and the force points (in the
-    contact joint's frame for hands; the sole frame's corners for feet)."""
+    contact joint's frame for hands; the sole frame's corners for feet). `load` in (0, 1]: the
+    contact's normal force is capped at load × the robot's weight while it is being loaded after
+    touchdown (1: no cap)."""
 
     frame: str
     normal: np.ndarray
     mu: float
     point: np.ndarray | None = None
+    load: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +74,20 @@ class _Problem:
         self.g[index] -= weight * targets
 
 
+def _point_forces_to_wrench(arms: np.ndarray) -> np.ndarray:
+    """6×3k map from k stacked 3-D point forces at `arms` (k×3, from a reference point) to their
+    wrench [force; moment] about that point."""
+    k = len(arms)
+    out = np.zeros((6, 3 * k))
+    out[:3] = np.tile(np.eye(3), k)
+    x, y, z = arms.T
+    moment = out[3:].reshape(3, k, 3)          # moment[:, i, :] = skew(arms[i])
+    moment[0, :, 1], moment[0, :, 2] = -z, y
+    moment[1, :, 0], moment[1, :, 2] = z, -x
+    moment[2, :, 0], moment[2, :, 1] = -y, x
+    return out
+
+
 def _pd(kp: float, kd: float, error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
     return kp * error + kd * velocity_error
 
@@ -84,7 +101,10 @@ class WholeBodyController:
         self.torque_limit = np.asarray(torque_limit, dtype=float)
         self.options, self.gains = options, options.gains
         self.mass = float(pin.computeTotalMass(self.model))
+        self.weight = self.mass * float(np.linalg.norm(self.model.gravity.linear))   # N
         self._solvers = {}     # one proxsuite QP per problem size, warm-started from its last solution
+        self._cones = {}       # friction-pyramid rows per (normal, μ, force size)
+        self._lower = np.tril_indices(self.model.nv, -1)
 
     # -- kinematics of the measured and the planned state ------------------------------------
     def _update(self, q: np.ndarray, v: np.ndarray, sample: Sample) -> None:
@@ -97,7 +117,7 @@ class WholeBodyController:
         pin.computeJointJacobians(model, data)
         pin.updateFramePlacements(model, data)
         pin.crba(model, data, q)
-        data.M[np.tril_indices(model.nv, -1)] = data.M.T[np.tril_indices(model.nv, -1)]
+        data.M[self._lower] = data.M.T[self._lower]          # crba fills the upper triangle
         pin.nonLinearEffects(model, data, q, v)
         pin.ccrba(model, data, q, v)
         pin.computeCentroidalMomentumTimeVariation(model, data, q, v, zero)   # data.dhg = dAg v
@@ -120,12 +140,9 @@ class WholeBodyController:
                 drift = pin.getFrameAcceleration(model, data, sole, LOCAL).vector
                 velocity = motion @ v
                 arms = control.corners[contact.frame] @ placement.rotation.T        # corner - sole centre, world
-                to_sole = np.zeros((6, 3 * len(arms)))
-                for i, arm in enumerate(arms):
-                    to_sole[:3, 3 * i:3 * i + 3] = np.eye(3)
-                    to_sole[3:, 3 * i:3 * i + 3] = pin.skew(arm)
-                rotation = np.kron(np.eye(2), placement.rotation)
-                jacobian_t = (rotation @ motion).T @ to_sole
+                to_sole = _point_forces_to_wrench(arms)
+                world = np.vstack([placement.rotation @ motion[:3], placement.rotation @ motion[3:]])
+                jacobian_t = world.T @ to_sole
                 shift = np.eye(6)
                 shift[3:, :3] = pin.skew(placement.translation - origin)
                 wrench = shift @ to_sole
@@ -228,13 +245,22 @@ class WholeBodyController:
         return Command(tau=tau, forces=forces, status=status, iterations=iterations)
 
     def _cone_rows(self, contact: ActiveContact, size: int, n: int, start: int):
-        """Rows C x ≤ 0 of the inner friction pyramid and f_n ≥ 0, for each 3-D point force."""
-        basis = tangent_basis(contact.normal)
-        mu = self.options.friction_fraction * contact.mu * np.cos(np.pi / FACETS)
-        block = np.vstack([_DIRECTIONS @ basis[:, :2].T - mu * basis[:, 2], -basis[:, 2]])
-        C = np.zeros((len(block) * (size // 3), n))
-        C[:, start:start + size] = np.kron(np.eye(size // 3), block)
-        return C, np.full(len(C), -INFINITY), np.zeros(len(C))
+        """Rows C x ≤ 0 of the inner friction pyramid and f_n ≥ 0 (≤ the contact's share of its
+        load cap), for each 3-D point force (the block of a contact depends only on its normal, μ and
+        point count: built once)."""
+        key = (tuple(np.asarray(contact.normal, dtype=float)), contact.mu, size)
+        rows = self._cones.get(key)
+        if rows is None:
+            basis = tangent_basis(contact.normal)
+            mu = self.options.friction_fraction * contact.mu * np.cos(np.pi / FACETS)
+            block = np.vstack([_DIRECTIONS @ basis[:, :2].T - mu * basis[:, 2], -basis[:, 2]])
+            rows = self._cones[key] = np.kron(np.eye(size // 3), block)
+        C = np.zeros((len(rows), n))
+        C[:, start:start + size] = rows
+        low = np.full(len(C), -INFINITY)
+        if contact.load < 1.0:     # the f_n >= 0 rows (-f_n <= 0) also get -f_n >= -cap
+            low[FACETS::FACETS + 1] = -contact.load * self.weight / (size // 3)
+        return C, low, np.zeros(len(C))
 
     def _solve(self, problem: _Problem, equality, inequality):
         A = np.vstack([rows for rows, _ in equality])

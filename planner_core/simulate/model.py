@@ -34,6 +34,11 @@ TIMESTEP = 1e-3
 #: The floor plane's name (the scene's "ground" surface, or z = 0).
 FLOOR = "floor"
 ASSET_DIR = "assets"
+#: Friction-to-normal impedance ratio of the elliptic cones. MuJoCo's default (1) makes friction as
+#: soft as the normal direction, so a sole under a steady tangential load far inside its cone creeps
+#: (measured: Valkyrie's stance sole slid 1.6 cm in 2.8 s at |f_t|/f_n = 0.34 with μ = 0.6); a
+#: larger ratio makes static friction hold, as rubber on a deck does. μ itself is unchanged.
+IMPRATIO = 10.0
 #: Torsional and rolling friction of the surfaces (MuJoCo's defaults; the plan models neither).
 SPIN_FRICTION, ROLL_FRICTION = 0.005, 0.0001
 
@@ -218,7 +223,7 @@ def build_model(robot, scene, armature: np.ndarray, mu, default_mu: float, times
     root = ET.Element("mujoco", model=f"{robot.name}_{scene.name}")
     ET.SubElement(root, "compiler", angle="radian", meshdir=ASSET_DIR, inertiafromgeom="false", autolimits="true")
     option = ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator="implicitfast", cone="elliptic",
-                           gravity=_fmt(model.gravity.linear))
+                           impratio=f"{IMPRATIO:g}", gravity=_fmt(model.gravity.linear))
     ET.SubElement(option, "flag", multiccd="enable")
     ET.SubElement(root, "size", memory="64M")
     asset = ET.SubElement(root, "asset")

@@ -40,20 +40,23 @@ class SimulateOptions:
     """control_period: controller period (s); the physics steps at model.TIMESTEP in between hold
     its torques. touchdown_window: a planned contact switches on at the first measured touch within
     this many seconds of its planned start (earlier touches are left to the physics; later ones are
-    missed and reported). search_speed, search_depth: after the planned start, a frame that has not
-    touched yet moves on into its surface at this speed (m/s), up to this depth (m). friction_fraction:
-    the controller keeps tangential forces within this fraction of μ (the physics uses μ).
-    cop_fraction: corner points of a sole's force model, as a fraction of its half extents.
+    missed and reported). touchdown_ramp: over this many seconds after a touchdown, the new contact's
+    normal force is capped at a share of the robot's weight rising from 0 to 1. search_speed,
+    search_depth: after the planned start, a frame that has not touched yet moves on into its
+    surface at this speed (m/s), up to this depth (m). friction_fraction: the controller keeps
+    tangential forces within this fraction of μ (the physics uses μ). cop_fraction: corner points
+    of a sole's force model, as a fraction of its half extents (docs/simulate.md: why 1).
     hold_after: seconds simulated after the plan's end, holding its last sample. fall_tilt: torso tilt
     (rad) from the plan's beyond which the robot has fallen; fall_drop: base drop (m) below the plan's
     that counts too (the rollout stops there)."""
 
     control_period: float = 2e-3
     touchdown_window: float = 0.3
+    touchdown_ramp: float = 0.05
     search_speed: float = 0.2
     search_depth: float = 0.08
-    friction_fraction: float = 0.9
-    cop_fraction: float = 0.9
+    friction_fraction: float = 1.0
+    cop_fraction: float = 1.0
     hold_after: float = 0.0
     fall_tilt: float = 0.7
     fall_drop: float = 0.25
@@ -66,5 +69,5 @@ class SimulateOptions:
             raise SpecError("SimulateOptions", "friction_fraction", "must be in (0, 1]")
         if not 0.0 < self.cop_fraction <= 1.0:
             raise SpecError("SimulateOptions", "cop_fraction", "must be in (0, 1]")
-        if self.touchdown_window < 0.0 or self.hold_after < 0.0:
+        if self.touchdown_window < 0.0 or self.hold_after < 0.0 or self.touchdown_ramp < 0.0:
             raise SpecError("SimulateOptions", "touchdown_window", "times must be non-negative")

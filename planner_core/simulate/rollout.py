@@ -110,7 +110,8 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
         return to_mujoco(sample.q, sample.v, where, model.nq, model.nv)[0]
 
     gaps = planned_gaps(model, geoms, reference.contacts, dict(sim_model.surfaces), planned_qpos)
-    switch = ContactSwitch(reference, options.touchdown_window, options.search_speed, options.search_depth, gaps)
+    switch = ContactSwitch(reference, options.touchdown_window, options.search_speed, options.search_depth, gaps,
+                           options.touchdown_ramp)
     mujoco.mj_resetData(model, data)
     data.qpos[:], data.qvel[:] = to_mujoco(reference.plan.q[0], reference.plan.v[0], where, model.nq, model.nv)
     dt = model.opt.timestep
@@ -153,7 +154,8 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
         ctrl.append(command.copy())
         qpos.append(data.qpos.copy())
         qvel.append(data.qvel.copy())
-        penetration = max(penetration, deepest(data, geoms))
+        if data.ncon and -data.contact.dist[:data.ncon].min() > penetration:   # any contact deeper: is it the robot's?
+            penetration = max(penetration, deepest(data, geoms))
         if not np.all(np.isfinite(data.qpos)):
             status = "diverged"
             break

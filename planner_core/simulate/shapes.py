@@ -69,7 +69,7 @@ def collision_from_visual(item: pin.GeometryObject, max_vertices: int = MAX_HULL
         return trimesh.Trimesh(vertices=corners).convex_hull
     if not item.meshPath or not os.path.isfile(item.meshPath):
         raise SpecError(item.name, "meshPath", f"visual mesh not found: {item.meshPath!r}")
-    mesh = trimesh.load(item.meshPath, force="mesh")
+    mesh = trimesh.load(item.meshPath, force="mesh", skip_materials=True)   # positions only: no texture decoding
     return convex_hull(np.asarray(mesh.vertices) * np.asarray(item.meshScale), max_vertices)
 
 
@@ -104,7 +104,7 @@ def _collision_shape(item: pin.GeometryObject, link: str) -> SimShape:
     if hasattr(item.geometry, "vertices") and callable(item.geometry.vertices):
         return _mesh_shape(item, link, convex_hull(np.asarray(item.geometry.vertices(), dtype=float)), "collision")
     if item.meshPath and os.path.isfile(item.meshPath):
-        mesh = trimesh.load(item.meshPath, force="mesh")
+        mesh = trimesh.load(item.meshPath, force="mesh", skip_materials=True)   # positions only: no texture decoding
         return _mesh_shape(item, link, convex_hull(np.asarray(mesh.vertices) * np.asarray(item.meshScale)), "collision")
     raise SpecError(item.name, "geometry", f"unsupported collision shape {type(item.geometry).__name__}")
 

@@ -2,7 +2,9 @@
 
 crossed: the rollout ran to the end without falling and, at its end, the base and both feet (their
 planned frames) are beyond every obstacle the torso's planned path crosses in x, the torso within
-UPRIGHT_TILT of vertical and the base within UPRIGHT_DROP of the plan's final height. Nothing
+UPRIGHT_TILT of the plan's final torso orientation and the base within UPRIGHT_DROP of the plan's
+final height (the plans end in the pose the planner chose, which may lean: the packaged crossings
+end with the torso 14 to 46 degrees from vertical; `end_upright_tilt` gives that angle). Nothing
 else holds the robot: the model has no welds, no equality constraints and no forces on the base,
 and every surface has the plan's μ. Slip: the largest distance a contact point (sole centre, hand
 touch point) moves from where its loaded contact began, over the samples where the controller holds
@@ -38,7 +40,8 @@ class Summary:
     end_beyond_x: float
     end_base_x: float
     end_feet_x: dict
-    end_tilt: float
+    end_tilt: float             # torso tilt from the plan's final torso orientation (rad)
+    end_upright_tilt: float     # torso tilt from vertical (rad)
     end_drop: float
     max_slip_m: float
     slip_m: dict
@@ -70,7 +73,8 @@ class Summary:
             ("crossed", f"{self.crossed} ({self.status}{'' if self.fell is None else f', fell at {self.fell:.2f} s'})"),
             ("end: base / feet x, beyond", f"{self.end_base_x:.3f} / {', '.join(f'{x:.3f}' for x in self.end_feet_x.values())} m, "
                                            f"{self.end_beyond_x:.3f} m"),
-            ("end: torso tilt, base drop", f"{np.degrees(self.end_tilt):.1f} deg, {100 * self.end_drop:.1f} cm"),
+            ("end: torso tilt from plan's (from vertical), base drop",
+             f"{np.degrees(self.end_tilt):.1f} deg ({np.degrees(self.end_upright_tilt):.1f}), {100 * self.end_drop:.1f} cm"),
             ("max slip in contact", f"{100 * self.max_slip_m:.2f} cm ({', '.join(f'{f} {100 * s:.2f}' for f, s in self.slip_m.items())})"),
             ("max penetration", f"{1000 * self.max_penetration_m:.1f} mm"),
             ("tracking RMS / max", ", ".join(f"{f} {100 * self.tracking_rms_m[f]:.1f}/{100 * self.tracking_max_m[f]:.1f} cm"
@@ -114,7 +118,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     beyond = obstacles_beyond(scene, *torso)
     feet_x = {f: float(trace.positions[f][-1][0]) for f in FEET}
     base_x = float(rollout.qpos[-1][0])
-    tilt, drop = float(trace.upright[-1]), float(trace.drop[-1])
+    tilt, upright, drop = float(trace.tilt[-1]), float(trace.upright[-1]), float(trace.drop[-1])
     finished = rollout.status == "finished" and rollout.fell is None
     past = base_x > beyond and all(x > beyond for x in feet_x.values()) if torso[1] >= torso[0] else True
     crossed = bool(finished and past and tilt <= UPRIGHT_TILT and drop <= UPRIGHT_DROP)
@@ -129,7 +133,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     slip = _slip(trace)
     return Summary(
         crossed=crossed, status=rollout.status, fell=rollout.fell, end_beyond_x=beyond, end_base_x=base_x,
-        end_feet_x=feet_x, end_tilt=tilt, end_drop=drop, max_slip_m=max(slip.values()), slip_m=slip,
+        end_feet_x=feet_x, end_tilt=tilt, end_upright_tilt=upright, end_drop=drop, max_slip_m=max(slip.values()), slip_m=slip,
         max_penetration_m=trace.penetration,
         tracking_rms_m={f: float(np.sqrt(np.mean(e ** 2))) for f, e in error.items()},
         tracking_max_m={f: float(e.max()) for f, e in error.items()},
