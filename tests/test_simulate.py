@@ -17,7 +17,11 @@ from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
 from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout
+from planner_core.simulate import SimulateOptions
+from planner_core.simulate.controller import ActiveContact, WholeBodyController
+from planner_core.simulate.kinematics import control_model
 from planner_core.simulate.model import build_model
+from planner_core.simulate.reference import Sample
 from planner_core.simulate.state import layout, to_mujoco, to_pinocchio
 from workbench.cli import main
 
@@ -125,3 +129,26 @@ def test_cli_simulate_needs_a_dynamic_plan(tmp_path, capsys):
     assert main(["simulate", str(plan), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
     assert "kinematic.plan.json" in error and "dynamic" in error
+
+
+def test_touchdown_ramp_caps_the_new_contact_normal_force(robots):
+    """A contact at load share s carries at most s × the robot's weight along its normal (the QP's
+    touchdown ramp): standing evenly, the capped sole carries its cap (0.2 of the weight) and not
+    half; uncapped, the two soles carry the weight."""
+    robot = robots("g1")
+    control = control_model(robot, np.full(robot.model.nv - 6, ARMATURE), 1.0)
+    controller = WholeBodyController(control, robot.torque_limit, SimulateOptions())
+    nv = robot.model.nv
+    sample = Sample(0.0, robot.q0, np.zeros(nv), np.zeros(nv), np.zeros(nv - 6),
+                    {f: np.zeros(6) for f in ("LF", "RF", "LH", "RH")})
+    up = np.array([0.0, 0.0, 1.0])
+    weight = controller.weight
+    for share, expected in ((1.0, None), (0.2, 0.2 * weight)):
+        contacts = [ActiveContact("LF", up, 0.6), ActiveContact("RF", up, 0.6, load=share)]
+        command = controller.command(robot.q0, np.zeros(nv), sample, contacts, {})
+        assert command.status == "PROXQP_SOLVED"
+        normal = {f: float(w[2]) for f, w in command.forces.items()}
+        if expected is None:
+            assert abs(normal["LF"] + normal["RF"] - weight) < 0.02 * weight     # standing still: the weight
+        else:
+            assert expected - 0.01 * weight < normal["RF"] <= expected + 1e-4 * weight   # the cap binds: half would be 0.5
