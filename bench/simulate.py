@@ -4,9 +4,10 @@
                              [--repeat 3] [--json out.json] [--robot-path P]
 
 For each sequence: the dynamic plan (`mcplan plan SEQ --dynamic`, cached as DIR/<sequence>.plan.json,
-default /tmp/mcplan-plans; delete a file to re-plan), then `simulate` `--repeat` times (the rollout is
-deterministic: the repeats time it, their verdicts must agree), the summary of the first, and an
-independent replay of its ctrl in the written model.xml. Bars (issue "mcplan simulate"): crossed
+default /tmp/mcplan-plans; delete a file to re-plan), then `simulate` `--repeat` times (MuJoCo is
+deterministic, proxsuite's solutions only to ~1e-11, so reruns can part ways where the motion is
+unstable: the repeats time the rollout and show whether its verdict holds across them), the summary
+of the first, and an independent replay of its ctrl in the written model.xml. Bars (issue "mcplan simulate"): crossed
 (base and both feet past the obstacles, upright, no external help, friction = the plan's μ), slip <=
 2 cm, penetration <= 1 cm, the replay equal to the record, and a 15 s crossing's wall time <= 60 s
 (median of the repeats; the ratio to real time is printed).
@@ -55,41 +56,50 @@ def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict
     document = read_plan_document(path)
     plan = DynamicPlan.from_json_dict(document["dynamic"])
     robot, scene = load_robot(plan.robot, search_path=robot_path), load_scene(plan.environment)
-    walls, loads, first = [], [], None
+    ratios, walls, loads, repeats, first = [], [], [], [], None
     for _ in range(repeat):
         rollout = simulate(plan, robot, scene)
-        walls.append(rollout.wall_seconds)
         loads.append(os.getloadavg()[0])
-        first = first or rollout
-    summary = summarise(first, plan, robot, scene)
+        again = summarise(rollout, plan, robot, scene)
+        walls.append(rollout.wall_seconds)
+        ratios.append(again.realtime_ratio)
+        repeats.append({"crossed": again.crossed, "fell": again.fell, "max_slip_m": again.max_slip_m,
+                        "max_penetration_m": again.max_penetration_m})
+        first = first or (rollout, again)
+    rollout, summary = first
     with tempfile.TemporaryDirectory() as out:
-        write_rollout(out, first, summary)
+        write_rollout(out, rollout, summary)
         check = replay(*read_rollout(out))
-    wall = statistics.median(walls)
+    wall, ratio = statistics.median(walls), statistics.median(ratios)
     return {
         "sequence": sequence, "plan_status": plan.status, **summary.to_json_dict(),
-        "wall_median_s": wall, "walls_s": walls, "realtime_ratio_median": wall / summary.simulated_seconds,
-        "load_average_1min": loads,
+        "wall_median_s": wall, "walls_s": walls, "realtime_ratio_median": ratio,
+        "load_average_1min": loads, "repeats": repeats,
         "replay_max_qpos_error": check.max_qpos_error, "replay_max_qvel_error": check.max_qvel_error,
-        "bars": {"crossed": summary.crossed, "slip": summary.max_slip_m <= SLIP_BAR,
+        "bars": {"crossed": all(x["crossed"] for x in repeats), "slip": summary.max_slip_m <= SLIP_BAR,
                  "penetration": summary.max_penetration_m <= PENETRATION_BAR,
                  "replay": check.max_qpos_error == 0.0 and check.max_qvel_error == 0.0,
-                 "wall_15s": wall * 15.0 / summary.simulated_seconds <= WALL_BAR},
+                 "wall_15s": ratio * 15.0 <= WALL_BAR},
     }
 
 
 def table(results: list[dict]) -> str:
-    """The per-sequence figures as a Markdown table (the load average is the 1-minute one after each
-    repeat: the wall times are only comparable at a similar load)."""
+    """The per-sequence figures as a Markdown table, over the repeats (the rollouts are deterministic
+    only to proxsuite's last bits, see docs/simulate.md, so each repeat's verdict is listed); the load
+    average is the 1-minute one after each repeat: wall times compare only at a similar load."""
     rows = ["| sequence | crossed | fell at | max slip | max penetration | wall / simulated | 15 s rollout | load |",
             "|---|---|---|---|---|---|---|---|"]
     for r in results:
         if "error" in r:
             rows.append(f"| {r['sequence']} | {r['error']} | | | | | | |")
             continue
-        fell = "-" if r["fell"] is None else f"{r['fell']:.2f} s"
-        rows.append(f"| {r['sequence']} | {'yes' if r['crossed'] else 'no'} ({r['status']}) | {fell} | "
-                    f"{100 * r['max_slip_m']:.1f} cm | {1000 * r['max_penetration_m']:.1f} mm | "
+        runs = r["repeats"]
+        crossed = sum(x["crossed"] for x in runs)
+        fell = ", ".join("-" if x["fell"] is None else f"{x['fell']:.2f} s" for x in runs)
+        slip = sorted({f"{100 * x['max_slip_m']:.1f}" for x in runs})
+        depth = sorted({f"{1000 * x['max_penetration_m']:.1f}" for x in runs})
+        rows.append(f"| {r['sequence']} | {'yes' if crossed == len(runs) else 'no'} ({crossed}/{len(runs)}) | {fell} | "
+                    f"{'/'.join(slip)} cm | {'/'.join(depth)} mm | "
                     f"{r['wall_median_s']:.1f} s / {r['simulated_seconds']:.1f} s ({r['realtime_ratio_median']:.2f}x) | "
                     f"{15.0 * r['realtime_ratio_median']:.0f} s | {', '.join(f'{x:.1f}' for x in r['load_average_1min'])} |")
     return "\n".join(rows)

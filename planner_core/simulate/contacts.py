@@ -10,6 +10,7 @@ target moves on into the surface (`search_speed`, up to `search_depth`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -96,19 +97,46 @@ def measure_touches(model: mujoco.MjModel, data: mujoco.MjData, geoms: GeomMap, 
     return Touches(points, force, _deepest(data, robot))
 
 
-def planned_gaps(model: mujoco.MjModel, geoms: GeomMap, spans, surface_geom: dict, configuration) -> list[float]:
-    """Per span: the signed distance (m) between its frame's geoms and its surface's geom in the
-    plan's configuration at the span's start (`configuration(t)` → MuJoCo qpos); 0 is a planned
-    contact that touches, > 0 one that stops short, < 0 one that is planned inside the surface."""
+class PlannedGap(NamedTuple):
+    """Where a planned contact's geometry meets its surface at the span's start: `distance` (m,
+    signed: 0 touches, > 0 stops short, < 0 planned inside), `point` the nearest (or deepest) point
+    on the surface's geom (m, world), `edge_margin` how far that point lies inside the edge of the
+    box face it is on (m; 0: on the edge; NaN for a mesh obstacle)."""
+
+    distance: float
+    point: np.ndarray
+    edge_margin: float
+
+
+def planned_gaps(model: mujoco.MjModel, geoms: GeomMap, spans, surface_geom: dict, configuration) -> list[PlannedGap]:
+    """Per span: its PlannedGap between the frame's geoms and its surface's geom in the plan's
+    configuration at the span's start (`configuration(t)` → MuJoCo qpos)."""
     data = mujoco.MjData(model)
     gaps = []
     for span in spans:
         data.qpos[:] = configuration(span.t0)
         mujoco.mj_kinematics(model, data)
         surface = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, surface_geom[span.surface])
-        mine = np.flatnonzero(geoms.owner == geoms.frames.index(span.frame))
-        gaps.append(min(mujoco.mj_geomDistance(model, data, int(g), surface, 1.0, None) for g in mine))
+        best, fromto = np.inf, np.zeros(6)
+        for geom in np.flatnonzero(geoms.owner == geoms.frames.index(span.frame)):
+            points = np.zeros(6)
+            distance = mujoco.mj_geomDistance(model, data, int(geom), surface, 1.0, points)
+            if distance < best:
+                best, fromto = distance, points
+        point = fromto[3:].copy()
+        gaps.append(PlannedGap(float(best), point, _edge_margin(model, data, surface, point, np.asarray(span.normal))))
     return gaps
+
+
+def _edge_margin(model: mujoco.MjModel, data: mujoco.MjData, geom: int, point: np.ndarray, normal: np.ndarray) -> float:
+    """Distance (m) from `point` on box `geom` to the nearest edge of the face whose normal is
+    closest to `normal` (NaN if the geom is not a box)."""
+    if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_BOX:
+        return float("nan")
+    rotation = data.geom_xmat[geom].reshape(3, 3)
+    local = rotation.T @ (point - data.geom_xpos[geom])
+    across = int(np.argmax(np.abs(rotation.T @ normal)))
+    return float(min(model.geom_size[geom][i] - abs(local[i]) for i in range(3) if i != across))
 
 
 @dataclass

@@ -68,7 +68,7 @@ class Rollout:
     status: str
     wall_seconds: float
     sim_model: SimModel = field(repr=False)
-    planned_gaps: tuple = ()    # (frame, planned start s, surface, signed distance m) per contact span
+    planned_gaps: tuple = ()    # per contact span: frame, planned start (s), surface, then contacts.PlannedGap's fields
 
 
 def _tilt(rotation: np.ndarray, planned: np.ndarray) -> float:
@@ -110,8 +110,8 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
         return to_mujoco(sample.q, sample.v, where, model.nq, model.nv)[0]
 
     gaps = planned_gaps(model, geoms, reference.contacts, dict(sim_model.surfaces), planned_qpos)
-    switch = ContactSwitch(reference, options.touchdown_window, options.search_speed, options.search_depth, gaps,
-                           options.touchdown_ramp)
+    switch = ContactSwitch(reference, options.touchdown_window, options.search_speed, options.search_depth,
+                           [gap.distance for gap in gaps], options.touchdown_ramp)
     mujoco.mj_resetData(model, data)
     data.qpos[:], data.qvel[:] = to_mujoco(reference.plan.q[0], reference.plan.v[0], where, model.nq, model.nv)
     dt = model.opt.timestep
@@ -163,7 +163,7 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
     return Rollout(time=np.arange(count + 1) * dt, qpos=np.array(qpos), qvel=np.array(qvel),
                    ctrl=np.array(ctrl).reshape(count, model.nu), timestep=float(dt), trace=recorder.trace(penetration),
                    fell=fell, events=tuple(events), status=status, wall_seconds=time.perf_counter() - started,
-                   sim_model=sim_model, planned_gaps=tuple((c.frame, c.t0, c.surface, float(g))
+                   sim_model=sim_model, planned_gaps=tuple((c.frame, c.t0, c.surface, g.distance, tuple(g.point), g.edge_margin)
                                                            for c, g in zip(reference.contacts, gaps)))
 
 

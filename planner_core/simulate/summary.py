@@ -30,9 +30,10 @@ SLIP_LOAD = 1.0
 @dataclass(frozen=True)
 class Summary:
     """The verdict and figures (module docstring); lengths in m, times in s, forces in N.
-    `planned_gaps`: per contact span (frame, planned start, surface, m), the signed distance between
-    the frame's collision geometry and its surface in the plan's configuration at the planned start
-    (> 0: the planned contact stops short of the surface, < 0: it is planned inside it)."""
+    `planned_gaps`: per contact span (frame, planned start, surface, m, point, m), the signed distance
+    between the frame's collision geometry and its surface in the plan's configuration at the planned
+    start (> 0: the planned contact stops short of the surface, < 0: it is planned inside it), the
+    nearest point on the surface's geom (world) and its margin to that face's edge (0: on the edge)."""
 
     crossed: bool
     status: str
@@ -64,7 +65,8 @@ class Summary:
     def to_json_dict(self) -> dict:
         out = asdict(self)
         out["events"], out["visual_hull_links"] = list(self.events), list(self.visual_hull_links)
-        out["planned_gaps"] = [list(row) for row in self.planned_gaps]
+        out["planned_gaps"] = [[*row[:4], [float(x) for x in row[4]], None if np.isnan(row[5]) else float(row[5])]
+                               for row in self.planned_gaps]   # JSON has no NaN: a mesh obstacle's margin is null
         out["realtime_ratio"] = self.realtime_ratio
         return out
 
@@ -81,7 +83,8 @@ class Summary:
                                              for f in self.tracking_rms_m)),
             ("contact force error RMS", ", ".join(f"{f} {self.force_rms_n[f]:.0f} N (plan {self.force_planned_rms_n[f]:.0f})"
                                                   for f in self.force_rms_n)),
-            ("planned contact gaps", ", ".join(f"{f}@{t0:g}s {100 * g:+.1f} cm" for f, t0, _, g in self.planned_gaps)),
+            ("planned contact gaps (edge margin)", ", ".join(f"{f}@{t0:g}s {100 * g:+.1f} cm ({100 * m:.1f})"
+                                                             for f, t0, _, g, _, m in self.planned_gaps)),
             ("QP failures", str(self.qp_failures)),
             ("wall time", f"{self.wall_seconds:.1f} s for {self.simulated_seconds:.2f} s simulated ({self.realtime_ratio:.2f}x real time)"),
         ]
