@@ -32,7 +32,7 @@ from planner_core.dynamic.result import DynamicPlan  # noqa: E402
 from planner_core.plan_io import read_plan_document  # noqa: E402
 from planner_core.robot import load_robot  # noqa: E402
 from planner_core.scene import load_scene  # noqa: E402
-from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout  # noqa: E402
+from planner_core.simulate import SimulateOptions, read_rollout, replay, simulate, summarise, write_rollout  # noqa: E402
 
 SEQUENCES = ("g1_knee_knocker", "valkyrie_knee_knocker", "ergocub_knee_knocker", "g1_high_step_rail", "g1_duck_beam",
              "talos_knee_knocker")
@@ -49,7 +49,7 @@ def dynamic_plan(sequence: str, plans: Path, robot_path: str | None) -> Path:
     return path
 
 
-def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict:
+def run(sequence: str, plans: Path, repeat: int, robot_path: str | None, options: SimulateOptions | None = None) -> dict:
     path = dynamic_plan(sequence, plans, robot_path)
     if not path.is_file():
         return {"sequence": sequence, "error": "the dynamic stage wrote no plan"}
@@ -58,7 +58,7 @@ def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict
     robot, scene = load_robot(plan.robot, search_path=robot_path), load_scene(plan.environment)
     ratios, walls, loads, repeats, first = [], [], [], [], None
     for _ in range(repeat):
-        rollout = simulate(plan, robot, scene)
+        rollout = simulate(plan, robot, scene, options)
         loads.append(os.getloadavg()[0])
         again = summarise(rollout, plan, robot, scene)
         walls.append(rollout.wall_seconds)
@@ -74,7 +74,7 @@ def run(sequence: str, plans: Path, repeat: int, robot_path: str | None) -> dict
     return {
         "sequence": sequence, "plan_status": plan.status, **summary.to_json_dict(),
         "wall_median_s": wall, "walls_s": walls, "realtime_ratio_median": ratio,
-        "load_average_1min": loads, "repeats": repeats,
+        "load_average_1min": loads, "repeats": repeats, "rows": summary.rows(),
         "replay_max_qpos_error": check.max_qpos_error, "replay_max_qvel_error": check.max_qvel_error,
         "bars": {"crossed": all(x["crossed"] for x in repeats), "slip": summary.max_slip_m <= SLIP_BAR,
                  "penetration": summary.max_penetration_m <= PENETRATION_BAR,
@@ -87,7 +87,7 @@ def table(results: list[dict]) -> str:
     """The per-sequence figures as a Markdown table, over the repeats (the rollouts are deterministic
     only to proxsuite's last bits, see docs/simulate.md, so each repeat's verdict is listed); the load
     average is the 1-minute one after each repeat: wall times compare only at a similar load."""
-    rows = ["| sequence | crossed | fell at | max slip | max penetration | wall / simulated | 15 s rollout | load |",
+    rows = ["| sequence | crossed | fell at | max slip | max penetration | wall (median wall / simulated) | 15 s rollout | load |",
             "|---|---|---|---|---|---|---|---|"]
     for r in results:
         if "error" in r:
@@ -96,11 +96,11 @@ def table(results: list[dict]) -> str:
         runs = r["repeats"]
         crossed = sum(x["crossed"] for x in runs)
         fell = ", ".join("-" if x["fell"] is None else f"{x['fell']:.2f} s" for x in runs)
-        slip = sorted({f"{100 * x['max_slip_m']:.1f}" for x in runs})
-        depth = sorted({f"{1000 * x['max_penetration_m']:.1f}" for x in runs})
+        slip = [f"{100 * x['max_slip_m']:.1f}" for x in runs]
+        depth = [f"{1000 * x['max_penetration_m']:.1f}" for x in runs]
         rows.append(f"| {r['sequence']} | {'yes' if crossed == len(runs) else 'no'} ({crossed}/{len(runs)}) | {fell} | "
                     f"{'/'.join(slip)} cm | {'/'.join(depth)} mm | "
-                    f"{r['wall_median_s']:.1f} s / {r['simulated_seconds']:.1f} s ({r['realtime_ratio_median']:.2f}x) | "
+                    f"{', '.join(f'{w:.1f}' for w in r['walls_s'])} s ({r['realtime_ratio_median']:.2f}x) | "
                     f"{15.0 * r['realtime_ratio_median']:.0f} s | {', '.join(f'{x:.1f}' for x in r['load_average_1min'])} |")
     return "\n".join(rows)
 
@@ -112,10 +112,16 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--robot-path", default=None)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                        help="a SimulateOptions field other than gains, e.g. cop_fraction=0.9 (an A/B of the controller)")
     args = parser.parse_args()
+    try:
+        options = SimulateOptions(**{name: float(value) for name, value in (o.split("=", 1) for o in args.option)})
+    except (TypeError, ValueError) as error:
+        parser.error(f"--option: {error}")
     results = []
     for sequence in args.sequences:
-        result = run(sequence, Path(args.plans), args.repeat, args.robot_path)
+        result = run(sequence, Path(args.plans), args.repeat, args.robot_path, options)
         results.append(result)
         if "error" in result:
             print(f"{sequence}: {result['error']}")
@@ -125,6 +131,8 @@ def main() -> int:
               f"wall {result['wall_median_s']:.1f} s for {result['simulated_seconds']:.2f} s "
               f"({result['realtime_ratio_median']:.2f}x real time; runs {', '.join(f'{w:.1f}' for w in result['walls_s'])}), "
               f"replay error {result['replay_max_qpos_error']:.1e}; bars {result['bars']}")
+        for name, value in result["rows"]:
+            print(f"    {name}: {value}")
         for event in result["events"]:
             print(f"    {event}")
     print(table(results))
