@@ -16,8 +16,10 @@ of the first, and an independent replay of its ctrl in the written model.xml. Ba
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
+import pstats
 import statistics
 import subprocess
 import sys
@@ -112,6 +114,8 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--robot-path", default=None)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="run the first repeat under cProfile and print its N most expensive functions (own time)")
     parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                         help="a SimulateOptions field other than gains, e.g. cop_fraction=0.9 (an A/B of the controller)")
     args = parser.parse_args()
@@ -121,7 +125,13 @@ def main() -> int:
         parser.error(f"--option: {error}")
     results = []
     for sequence in args.sequences:
+        profile = cProfile.Profile() if args.profile else None
+        if profile is not None:
+            profile.enable()
         result = run(sequence, Path(args.plans), args.repeat, args.robot_path, options)
+        if profile is not None:
+            profile.disable()
+            pstats.Stats(profile).sort_stats("tottime").print_stats(args.profile)
         results.append(result)
         if "error" in result:
             print(f"{sequence}: {result['error']}")
