@@ -13,6 +13,7 @@ import pinocchio as pin
 import pytest
 
 from planner_core.dynamic import DynamicOptions, plan_dynamic
+from planner_core.errors import SpecError
 from planner_core.dynamic.synthetic import step_sequence_toml, synthetic_plan
 from planner_core.robot import load_robot
 from planner_core.scene import load_scene
@@ -152,3 +153,10 @@ def test_touchdown_ramp_caps_the_new_contact_normal_force(robots):
             assert abs(normal["LF"] + normal["RF"] - weight) < 0.02 * weight     # standing still: the weight
         else:
             assert expected - 0.01 * weight < normal["RF"] <= expected + 1e-4 * weight   # the cap binds: half would be 0.5
+
+
+@pytest.mark.parametrize("field, value", [("touchdown_window", -0.1), ("touchdown_ramp", -0.01), ("hold_after", -1.0),
+                                          ("cop_fraction", 1.2), ("friction_fraction", 0.0), ("control_period", 0.01)])
+def test_bad_simulate_options_name_their_field(field, value):
+    with pytest.raises(SpecError, match=f"SimulateOptions: {field}:"):
+        SimulateOptions(**{field: value})

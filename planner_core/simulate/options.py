@@ -69,5 +69,6 @@ class SimulateOptions:
             raise SpecError("SimulateOptions", "friction_fraction", "must be in (0, 1]")
         if not 0.0 < self.cop_fraction <= 1.0:
             raise SpecError("SimulateOptions", "cop_fraction", "must be in (0, 1]")
-        if self.touchdown_window < 0.0 or self.hold_after < 0.0 or self.touchdown_ramp < 0.0:
-            raise SpecError("SimulateOptions", "touchdown_window", "times must be non-negative")
+        for name in ("touchdown_window", "touchdown_ramp", "hold_after"):
+            if getattr(self, name) < 0.0:
+                raise SpecError("SimulateOptions", name, "must be non-negative (s)")
