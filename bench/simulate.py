@@ -1,16 +1,19 @@
 """Simulation benchmark: each packaged sequence's dynamic plan rolled out in MuJoCo (planner_core.simulate).
 
     python bench/simulate.py [--sequences g1_knee_knocker valkyrie_knee_knocker ...] [--plans DIR]
-                             [--repeat 3] [--json out.json] [--robot-path P]
+                             [--replan] [--repeat 3] [--json out.json] [--robot-path P]
+                             [--option NAME=VALUE ...] [--profile N]
 
 For each sequence: the dynamic plan (`mcplan plan SEQ --dynamic`, cached as DIR/<sequence>.plan.json,
-default /tmp/mcplan-plans; delete a file to re-plan), then `simulate` `--repeat` times (MuJoCo is
-deterministic, proxsuite's solutions only to ~1e-11, so reruns can part ways where the motion is
-unstable: the repeats time the rollout and show whether its verdict holds across them), the summary
-of the first, and an independent replay of its ctrl in the written model.xml. Bars (issue "mcplan simulate"): crossed
-(base and both feet past the obstacles, upright, no external help, friction = the plan's μ), slip <=
-2 cm, penetration <= 1 cm, the replay equal to the record, and a 15 s crossing's wall time <= 60 s
-(median of the repeats; the ratio to real time is printed).
+default /tmp/mcplan-plans; --replan or deleting a file plans anew: a cached plan is not checked
+against the tree that made it), then `simulate` `--repeat` times (MuJoCo is deterministic,
+proxsuite's solutions only to ~1e-11, so reruns can part ways where the motion is unstable: the
+repeats time the rollout and show whether its verdict holds across them), the summary of the first,
+and an independent replay of its ctrl in the written model.xml. Bars (issue "mcplan simulate"):
+crossed in every repeat (base and both feet past the obstacles, upright, no external help, friction
+= the plan's μ), slip <= 2 cm, penetration <= 1 cm, the replay equal to the record, and a 15 s
+crossing's wall time <= 60 s (the median of the repeats' ratios to real time, times 15 s). It ends
+with a Markdown table of every repeat's figures and the load average beside each.
 """
 
 from __future__ import annotations
@@ -112,6 +115,7 @@ def main() -> int:
     parser.add_argument("--sequences", nargs="+", default=list(SEQUENCES))
     parser.add_argument("--plans", default="/tmp/mcplan-plans", help="folder caching the dynamic plans")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--replan", action="store_true", help="plan the sequences anew instead of using the cached plans")
     parser.add_argument("--robot-path", default=None)
     parser.add_argument("--json", default=None)
     parser.add_argument("--profile", type=int, default=0, metavar="N",
@@ -124,6 +128,8 @@ def main() -> int:
     except (TypeError, ValueError) as error:
         parser.error(f"--option: {error}")
     results = []
+    for sequence in args.sequences if args.replan else ():
+        (Path(args.plans) / f"{sequence}.plan.json").unlink(missing_ok=True)
     for sequence in args.sequences:
         profile = cProfile.Profile() if args.profile else None
         if profile is not None:
