@@ -2,7 +2,9 @@
 
 crossed: the rollout ran to the end without falling and, at its end, the base and both feet (their
 planned frames) are beyond every obstacle the torso's planned path crosses in x, the torso within
-UPRIGHT_TILT of vertical and the base within UPRIGHT_DROP of the plan's final height. Nothing
+UPRIGHT_TILT of the plan's final torso orientation and the base within UPRIGHT_DROP of the plan's
+final height (the plans end in the pose the planner chose, which may lean: the packaged crossings
+end with the torso 14 to 46 degrees from vertical; `end_upright_tilt` gives that angle). Nothing
 else holds the robot: the model has no welds, no equality constraints and no forces on the base,
 and every surface has the plan's μ. Slip: the largest distance a contact point (sole centre, hand
 touch point) moves from where its loaded contact began, over the samples where the controller holds
@@ -28,9 +30,10 @@ SLIP_LOAD = 1.0
 @dataclass(frozen=True)
 class Summary:
     """The verdict and figures (module docstring); lengths in m, times in s, forces in N.
-    `planned_gaps`: per contact span (frame, planned start, surface, m), the signed distance between
-    the frame's collision geometry and its surface in the plan's configuration at the planned start
-    (> 0: the planned contact stops short of the surface, < 0: it is planned inside it)."""
+    `planned_gaps`: per contact span (frame, planned start, surface, m, point, m), the signed distance
+    between the frame's collision geometry and its surface in the plan's configuration at the planned
+    start (> 0: the planned contact stops short of the surface, < 0: it is planned inside it), the
+    nearest point on the surface's geom (world) and its margin to that face's edge (0: on the edge)."""
 
     crossed: bool
     status: str
@@ -38,7 +41,8 @@ class Summary:
     end_beyond_x: float
     end_base_x: float
     end_feet_x: dict
-    end_tilt: float
+    end_tilt: float             # torso tilt from the plan's final torso orientation (rad)
+    end_upright_tilt: float     # torso tilt from vertical (rad)
     end_drop: float
     max_slip_m: float
     slip_m: dict
@@ -61,7 +65,8 @@ class Summary:
     def to_json_dict(self) -> dict:
         out = asdict(self)
         out["events"], out["visual_hull_links"] = list(self.events), list(self.visual_hull_links)
-        out["planned_gaps"] = [list(row) for row in self.planned_gaps]
+        out["planned_gaps"] = [[*row[:4], [float(x) for x in row[4]], None if np.isnan(row[5]) else float(row[5])]
+                               for row in self.planned_gaps]   # JSON has no NaN: a mesh obstacle's margin is null
         out["realtime_ratio"] = self.realtime_ratio
         return out
 
@@ -70,14 +75,16 @@ class Summary:
             ("crossed", f"{self.crossed} ({self.status}{'' if self.fell is None else f', fell at {self.fell:.2f} s'})"),
             ("end: base / feet x, beyond", f"{self.end_base_x:.3f} / {', '.join(f'{x:.3f}' for x in self.end_feet_x.values())} m, "
                                            f"{self.end_beyond_x:.3f} m"),
-            ("end: torso tilt, base drop", f"{np.degrees(self.end_tilt):.1f} deg, {100 * self.end_drop:.1f} cm"),
+            ("end: torso tilt from plan's (from vertical), base drop",
+             f"{np.degrees(self.end_tilt):.1f} deg ({np.degrees(self.end_upright_tilt):.1f}), {100 * self.end_drop:.1f} cm"),
             ("max slip in contact", f"{100 * self.max_slip_m:.2f} cm ({', '.join(f'{f} {100 * s:.2f}' for f, s in self.slip_m.items())})"),
             ("max penetration", f"{1000 * self.max_penetration_m:.1f} mm"),
             ("tracking RMS / max", ", ".join(f"{f} {100 * self.tracking_rms_m[f]:.1f}/{100 * self.tracking_max_m[f]:.1f} cm"
                                              for f in self.tracking_rms_m)),
             ("contact force error RMS", ", ".join(f"{f} {self.force_rms_n[f]:.0f} N (plan {self.force_planned_rms_n[f]:.0f})"
                                                   for f in self.force_rms_n)),
-            ("planned contact gaps", ", ".join(f"{f}@{t0:g}s {100 * g:+.1f} cm" for f, t0, _, g in self.planned_gaps)),
+            ("planned contact gaps (edge margin)", ", ".join(f"{f}@{t0:g}s {100 * g:+.1f} cm ({100 * m:.1f})"
+                                                             for f, t0, _, g, _, m in self.planned_gaps)),
             ("QP failures", str(self.qp_failures)),
             ("wall time", f"{self.wall_seconds:.1f} s for {self.simulated_seconds:.2f} s simulated ({self.realtime_ratio:.2f}x real time)"),
         ]
@@ -114,7 +121,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     beyond = obstacles_beyond(scene, *torso)
     feet_x = {f: float(trace.positions[f][-1][0]) for f in FEET}
     base_x = float(rollout.qpos[-1][0])
-    tilt, drop = float(trace.upright[-1]), float(trace.drop[-1])
+    tilt, upright, drop = float(trace.tilt[-1]), float(trace.upright[-1]), float(trace.drop[-1])
     finished = rollout.status == "finished" and rollout.fell is None
     past = base_x > beyond and all(x > beyond for x in feet_x.values()) if torso[1] >= torso[0] else True
     crossed = bool(finished and past and tilt <= UPRIGHT_TILT and drop <= UPRIGHT_DROP)
@@ -129,7 +136,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     slip = _slip(trace)
     return Summary(
         crossed=crossed, status=rollout.status, fell=rollout.fell, end_beyond_x=beyond, end_base_x=base_x,
-        end_feet_x=feet_x, end_tilt=tilt, end_drop=drop, max_slip_m=max(slip.values()), slip_m=slip,
+        end_feet_x=feet_x, end_tilt=tilt, end_upright_tilt=upright, end_drop=drop, max_slip_m=max(slip.values()), slip_m=slip,
         max_penetration_m=trace.penetration,
         tracking_rms_m={f: float(np.sqrt(np.mean(e ** 2))) for f, e in error.items()},
         tracking_max_m={f: float(e.max()) for f, e in error.items()},
