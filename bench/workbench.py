@@ -46,19 +46,19 @@ def main(edits: int = 8, slider_moves: int = 100, target: str = "planner_core.dy
             plan_ms.append(1e3 * result.plan.timings_s["total"])
             stages.append({k2: round(1e3 * v, 1) for k2, v in result.plan.timings_s.items()})
         wb.callback_ms.clear()
-        wb.on_run()
+        wb.dynamics.on_run()
         time.sleep(3.0)   # the worker is loading, planning and solving: CPU-bound in its own process
-        job_status = wb.job.state.status if wb.job else "none"
+        job_status = wb.dynamics.job.state.status if wb.dynamics.job else "none"
         duration = float(session.sequence.times[-1])
         for k in range(slider_moves):
-            if wb.job is None or not wb.job.running:
+            if wb.dynamics.job is None or not wb.dynamics.job.running:
                 break
             wb.time_slider.value = round(duration * (k % 50) / 50.0 + 0.01, 3)
             time.sleep(0.05)
         measured_during_job = len(wb.callback_ms)
-        iterations = wb.job.state.iteration if wb.job else 0
-        if wb.job is not None and wb.job.running:
-            wb.job.cancel()
+        iterations = wb.dynamics.job.state.iteration if wb.dynamics.job else 0
+        if wb.dynamics.job is not None and wb.dynamics.job.running:
+            wb.dynamics.job.cancel()
         out = {
             "sequence": "g1_knee_knocker",
             "edit_to_draw_ms": {"median": round(statistics.median(latencies), 1), "max": round(max(latencies), 1),
@@ -73,7 +73,7 @@ def main(edits: int = 8, slider_moves: int = 100, target: str = "planner_core.dy
             "callback_bar_ms": 50.0,
             "callback_bar_met": bool(wb.callback_ms) and max(wb.callback_ms) <= 50.0,
             "job": {"target": target, "status_when_measured": job_status, "iterations_reached": iterations,
-                    "error": (wb.job.state.error or "").splitlines()[0] if wb.job and wb.job.state.error else None},
+                    "error": (wb.dynamics.job.state.error or "").splitlines()[0] if wb.dynamics.job and wb.dynamics.job.state.error else None},
         }
         return out
     finally:

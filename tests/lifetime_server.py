@@ -38,12 +38,12 @@ def main() -> None:
     wb = build_app(running.server, session, dynamic_target="dynamic_standin:slow_plan",
                    workspace=Workspace.at(tempfile.gettempdir()))
     session.wait_for(0, 300.0)
-    wb.on_run()
+    wb.dynamics.on_run()
     deadline = time.monotonic() + 300.0      # a loaded machine: the worker imports and loads for a while
-    while wb.job.state.status != "running" and time.monotonic() < deadline:
+    while wb.dynamics.job.state.status != "running" and time.monotonic() < deadline:
         time.sleep(0.05)
-    info = {"server": os.getpid(), "worker": wb.job._process.pid, "children": children(os.getpid()),
-            "status": wb.job.state.status}
+    info = {"server": os.getpid(), "worker": wb.dynamics.job._process.pid, "children": children(os.getpid()),
+            "status": wb.dynamics.job.state.status}
     # printed once the stop handlers are in place: the test signals as soon as it reads this line
     serve_until_stopped(wb, running.server, ready=lambda: print(json.dumps(info), flush=True))
 

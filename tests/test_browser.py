@@ -93,14 +93,99 @@ def test_browser_session(served, tmp_path):
             page.get_by_role("tab", name="Dynamics").click()
             page.get_by_role("button", name="Run dynamics").click()
             page.get_by_text("dynamic job: iteration").first.wait_for(timeout=60_000)
-            assert wb.job is not None and wb.job.running
+            assert wb.dynamics.job is not None and wb.dynamics.job.running
             page.get_by_role("button", name="Cancel", exact=True).click()
-            wait_until(lambda: wb.job.state.status == "cancelled", 5.0, f"cancel ({wb.job_status.content})")
+            wait_until(lambda: wb.dynamics.job.state.status == "cancelled", 5.0, f"cancel ({wb.dynamics.job_status.content})")
             # from the click reaching the server to the job's end: within 1 s
-            assert wb.job.state.ended_at - wb.cancel_requested_at <= 1.0
+            assert wb.dynamics.job.state.ended_at - wb.dynamics.cancel_requested_at <= 1.0
             page.get_by_text("dynamic job cancelled").first.wait_for(timeout=10_000)
         finally:
             browser.close()
+
+
+#: What a Python repr leaks into the page: dict braces, quoted keys, mapping proxies, long floats.
+PYTHON_REPR = r"[{}]|'\w+':|MappingProxyType|\d\.\d{5,}"
+
+
+def open_workbench(browser, running, wb):
+    page = browser.new_page(viewport={"width": 1100, "height": 700}, accept_downloads=True)
+    page.goto(running.url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    page.get_by_text("plan ok").first.wait_for(timeout=30_000)
+    wait_until(lambda: len(wb.server.get_clients()) >= 1, 10.0, "the browser to connect")
+    page.wait_for_timeout(3000)   # software WebGL: let the robot meshes arrive and render
+    return page
+
+
+def pick_tab(page, name: str) -> None:
+    """Select a tab with the events a pointer sends, dispatched in the page: under software WebGL on a
+    loaded machine, Playwright's real clicks wait for a frame that can take longer than their timeout."""
+    tab = page.get_by_role("tab", name=name)
+    for kind in ("pointerdown", "mousedown", "pointerup", "mouseup", "click"):
+        tab.dispatch_event(kind)
+    page.wait_for_function("(name) => document.querySelector(`[role=tab][title='${name}']`).ariaSelected === 'true'", arg=name)
+
+
+def panel_text(page, button: str) -> str:
+    """The visible text of the tab panel that holds `button` (the nearest ancestor holding the tab's
+    plots too)."""
+    return page.evaluate("""(label) => {
+      let e = [...document.querySelectorAll('button')].find(b => b.innerText.trim() === label);
+      while (e.parentElement && !e.parentElement.querySelector('[role=tab]')) e = e.parentElement;
+      return e.innerText;
+    }""", button)
+
+
+def test_dynamics_summary_is_short_and_an_edit_keeps_stale_results_out_of_the_export(served, tmp_path):
+    """After a dynamic run the Dynamics tab reads as a short summary (the full report collapsed);
+    after an edit the summary says stale and the downloaded plan JSON has no dynamic part."""
+    import json
+    import re
+
+    wb, running, playwright = served
+    wb.dynamics.target = "dynamic_standin:quick_plan"
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        try:
+            page = open_workbench(browser, running, wb)
+            pick_tab(page, "Dynamics")
+            page.get_by_role("button", name="Run dynamics").dispatch_event("click")
+            page.get_by_text("dynamic job done").first.wait_for(timeout=180_000)
+            page.wait_for_timeout(500)
+            text = panel_text(page, "Run dynamics")
+            assert "tracking RMS" in text and "iterations" in text, text
+            assert len(text) <= 800, f"{len(text)} characters:\n{text}"
+            assert not re.search(PYTHON_REPR, text), text
+
+            pick_tab(page, "Sequence")
+            generation = wb.session.generation
+            target = page.get_by_text("Target (m)").first.locator("xpath=ancestor::*[.//input][1]").locator("input").first
+            target.fill(f"{float(target.input_value()) + 0.02:.3f}")
+            target.press("Enter")
+            wait_until(lambda: wb.session.generation > generation, 10.0, "the edit to reach the server")
+            wb.session.wait_for(wb.session.generation, 30.0)
+            page.get_by_text("stale").first.wait_for(timeout=10_000)
+            pick_tab(page, "Export")
+            page.get_by_text("kinematic plan only").first.wait_for(timeout=10_000)
+            page.get_by_role("button", name="Download plan JSON").dispatch_event("click")
+            link = page.locator("a[download$='.plan.json']").last   # viser's notification holds the file's link
+            link.wait_for(timeout=60_000)
+            with page.expect_download(timeout=60_000) as download:
+                link.dispatch_event("click")
+            path = tmp_path / "plan.json"
+            download.value.save_as(path)
+            document = json.loads(path.read_text())
+            assert "dynamic" not in document and "kinematic" in document
+            assert document["sequence"] == json.loads(json.dumps(plan_sequence_table(wb)))
+        finally:
+            browser.close()
+            wb.dynamics.target = "dynamic_standin:slow_plan"
+
+
+def plan_sequence_table(wb) -> dict:
+    from planner_core.plan_io import plan_to_dict
+
+    return plan_to_dict(wb.session.result.plan)["sequence"]
 
 
 #: A page of another origin that tries the workbench's websocket, with and without its token.

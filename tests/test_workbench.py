@@ -272,7 +272,7 @@ def test_overwriting_a_packaged_sequence_needs_confirmation(workbench, tmp_path,
 def buttons(wb) -> list[tuple[str, object]]:
     """Every button of the workbench's panels, by attribute name."""
     found = []
-    for owner in (wb, wb.editor, wb.editor.files):
+    for owner in (wb, wb.dynamics, wb.editor, wb.editor.files):
         for name, value in vars(owner).items():
             if isinstance(value, viser.GuiButtonHandle):
                 found.append((f"{type(owner).__name__}.{name}", value))
@@ -292,7 +292,7 @@ def test_every_button_reports_its_errors_in_the_status(workbench, monkeypatch):
     line (Workbench buttons too: they have no `wb`)."""
     wb = workbench
     found = buttons(wb)
-    assert {"Workbench.json_button", "Workbench.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
+    assert {"Workbench.json_button", "Workbench.rerun_button", "DynamicsPanel.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
     for label, button in found:
         owner, name = clicked_method(button)
         assert hasattr(getattr(type(owner), name), "__wrapped__"), f"{label} calls {name}, which is not guarded"
@@ -346,20 +346,20 @@ def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monk
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     wb = workbench
-    press(wb.run_button)
-    assert wb.run_button.disabled
+    press(wb.dynamics.run_button)
+    assert wb.dynamics.run_button.disabled
     started = time.perf_counter()
     wb.time_slider.value = 1.0          # the GUI keeps answering while the job runs
     assert time.perf_counter() - started < 0.25
-    state = wb.job.wait(60.0)
+    state = wb.dynamics.job.wait(60.0)
     assert state.status == "done", state.error
     assert state.history and state.history[-1][0] == 5
-    assert isinstance(state.result, DynamicPlan) and wb.dynamic is state.result
-    assert wb.source.value == "dynamic result" and len(wb.dynamic.q) == 11
-    assert "done" in wb.job_status.content
-    assert not wb.run_button.disabled
-    assert len(wb.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
-    assert np.max(wb.plots.torques.data[1]) == pytest.approx(0.2)
+    assert isinstance(state.result, DynamicPlan) and wb.dynamics.result is state.result
+    assert wb.source.value == "dynamic result" and len(wb.dynamics.result.q) == 11
+    assert "done" in wb.dynamics.job_status.content
+    assert not wb.dynamics.run_button.disabled
+    assert len(wb.dynamics.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
+    assert np.max(wb.dynamics.plots.torques.data[1]) == pytest.approx(0.2)
     wb.source.value = "kinematic guide"
 
 
@@ -406,18 +406,18 @@ def test_a_killed_worker_is_reported(workbench):
                                           ("dynamic_standin:dying_plan", "exited with code 3")])
 def test_crashed_dynamic_job_reports_and_server_survives(workbench, target, text):
     wb = workbench
-    wb.dynamic_target = target
+    wb.dynamics.target = target
     try:
-        press(wb.run_button)
-        state = wb.job.wait(60.0)
+        press(wb.dynamics.run_button)
+        state = wb.dynamics.job.wait(60.0)
         assert state.status == "failed" and text in state.error
-        assert "failed" in wb.job_status.content
-        assert not wb.run_button.disabled
+        assert "failed" in wb.dynamics.job_status.content
+        assert not wb.dynamics.run_button.disabled
         wb.editor.duration.value = 3.1          # the workbench still plans
         settle(wb)
         assert wb.session.result.ok
     finally:
-        wb.dynamic_target = "dynamic_standin:quick_plan"
+        wb.dynamics.target = "dynamic_standin:quick_plan"
         wb.editor.duration.value = 3.0
         settle(wb)
 

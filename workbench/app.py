@@ -2,7 +2,7 @@
 
 Every tab of the same server sees the same scene and panels (server-level viser handles), so an edit
 in one tab appears in all. The parts: `Session` (inputs, latest plan, re-plan worker), `SceneView`
-(drawing), `Editor` (sequence, seeds, files), `DynamicJob` (worker process), `Plots` (uPlot).
+(drawing), `Editor` (sequence, seeds, files), `DynamicsPanel` (the dynamic job and its result).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from planner_core.dynamic.options import DynamicOptions
 from planner_core.dynamic.result import DynamicPlan
 from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
@@ -24,16 +23,23 @@ from planner_core.sequence import MotionSequence
 from planner_core.ik import FrameFollower, guide_configuration
 
 from . import export
+from .dynamic_summary import BAD, GOOD, STALE, badge
+from .dynamics_panel import DynamicsPanel
 from .editor import Editor
 from .files import Workspace
 from .guard import guarded
-from .jobs import ACTIVE, DEFAULT_TARGET, DynamicJob, JobRequest, JobState, JobStatus
-from .plots import Plots
+from .jobs import DEFAULT_TARGET
 from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
 from .session import PlanResult, Session
 from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
+KINEMATIC_POSE, DYNAMIC_POSE = "kinematic guide", "dynamic result"
+STALE_NOTE = " · dynamic result **stale**: re-run dynamics"
+EXPORT_NOTE_KINEMATIC = "Plan JSON: the kinematic plan (no dynamic result yet)."
+EXPORT_NOTE_BOTH = "Plan JSON: the kinematic plan and its dynamic result."
+EXPORT_NOTE_STALE = ("Plan JSON: the kinematic plan only. The dynamic result is **stale** (the sequence changed "
+                     "since it was solved) and is left out: re-run dynamics to export both.")
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
@@ -43,15 +49,11 @@ class Workbench:
 
     def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
                  workspace: Workspace | None = None):
-        self.server, self.session, self.dynamic_target = server, session, dynamic_target
+        self.server, self.session = server, session
         self.syncing = 0
         self.time = 0.0
         self.playing = False
-        self.job: DynamicJob | None = None
-        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
-        self.dynamic: DynamicPlan | None = None
         self.last_download: tuple[str, bytes] | None = None
-        self.cancel_requested_at = 0.0
         self.callback_ms: list[float] = []   # durations of time-slider callbacks (bench)
         self._stop = threading.Event()
         self._pose_lock = threading.Lock()      # one IK follower (and its pin.Data) for every caller
@@ -72,7 +74,7 @@ class Workbench:
             self.time_slider.on_update(lambda _: self.on_time())
             self.play_button = gui.add_button("Play", icon="player-play")
             self.play_button.on_click(lambda _: self.on_play())
-            self.source = gui.add_dropdown("Robot pose", options=["kinematic guide", "dynamic result"], initial_value="kinematic guide")
+            self.source = gui.add_dropdown("Robot pose", options=[KINEMATIC_POSE, DYNAMIC_POSE], initial_value=KINEMATIC_POSE)
             self.source.on_update(lambda _: self.on_time())
             self.reach_dropdown = gui.add_dropdown("Reach polytope", options=["none", *REACH_FRAMES], initial_value="none")
             self.reach_dropdown.on_update(lambda _: self.on_reach())
@@ -83,16 +85,14 @@ class Workbench:
                     toggle.on_update(lambda _, f=frame: self.on_region_toggle(f))
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
-            self.run_button = gui.add_button("Run dynamics", icon="player-play", color="green")
-            self.run_button.on_click(lambda _: self.on_run())
-            self.cancel_button = gui.add_button("Cancel", icon="player-stop", color="red", disabled=True)
-            self.cancel_button.on_click(lambda _: self.on_cancel())
-            self.progress = gui.add_progress_bar(0.0, animated=False)
-            self.job_status = gui.add_markdown("No dynamic job yet.")
-            self.plots = Plots(server)
+            self.dynamics = DynamicsPanel(self, dynamic_target, self.on_dynamic_result)
         with tabs.add_tab("Export"):
+            self.export_note = gui.add_markdown(EXPORT_NOTE_KINEMATIC)
             self.json_button = gui.add_button("Download plan JSON", icon="download")
             self.json_button.on_click(lambda event: self.on_download_json(event))
+            self.rerun_button = gui.add_button("Re-run dynamics", icon="refresh", disabled=True)
+            dynamics = self.dynamics
+            self.rerun_button.on_click(lambda _: dynamics.on_run())
             self.html_button = gui.add_button("Download HTML recording", icon="movie")
             self.html_button.on_click(lambda event: self.on_download_html(event))
         session.plan_listeners.append(self.on_plan)
@@ -114,15 +114,17 @@ class Workbench:
 
     # -- plan results (worker thread) ---------------------------------------------------------
     def on_plan(self, result: PlanResult) -> None:
+        stale = STALE_NOTE if self.dynamics.stale else ""
         if result.ok:
             self.view.draw_plan(result.plan, result.sequence)
             self.editor.flag(set(), set())
-            self.set_status(f"✅ {result.message}")
+            self.set_status(f"{badge('OK', GOOD)} {result.message}{stale}")
         else:
             frames = result.violation_frames()
             self.view.highlight_error(frames)
             self.editor.flag(result.violation_segments(), frames)
-            self.set_status(f"❌ {result.message}", error=True)
+            self.set_status(f"{badge('ERROR', BAD)} {result.message}{stale}", error=True)
+        self.mark_dynamic()
         duration = float(result.sequence.times[-1])
         if abs(self.time_slider.max - duration) > 1e-9:
             self.time_slider.max = duration
@@ -139,7 +141,8 @@ class Workbench:
         self.view.draw_environment(self.session.scene)
         self.view.set_robot(self.session.robot)
         self.reach = self._reach()
-        self.dynamic = None
+        self.dynamics.clear()
+        self.mark_dynamic()
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
@@ -154,8 +157,9 @@ class Workbench:
 
     # -- time ---------------------------------------------------------------------------------
     def configuration_at(self, t: float) -> np.ndarray:
-        if self.source.value == "dynamic result" and self.dynamic is not None and len(self.dynamic.q):
-            return interpolate_configuration(self.session.robot.model, self.dynamic.t, self.dynamic.q, t)
+        dynamic = self.dynamics.result
+        if self.source.value != KINEMATIC_POSE and dynamic is not None and len(dynamic.q):
+            return interpolate_configuration(self.session.robot.model, dynamic.t, dynamic.q, t)
         result = self.session.result
         plan = result.plan if result is not None and result.plan is not None else self.view.plan
         robot = self.session.robot
@@ -208,63 +212,28 @@ class Workbench:
     def on_region_toggle(self, frame: str) -> None:
         self.view.set_region_visible(frame, bool(self.region_toggles[frame].value))
 
-    # -- dynamic job --------------------------------------------------------------------------
-    @guarded
-    def on_run(self) -> None:
-        if self.job is not None and self.job.running:
-            return
-        result = self.session.result
-        if result is None or result.plan is None:
-            raise ValueError("no kinematic plan to start from: fix the sequence first")
-        self.run_button.disabled = True
-        try:
-            # one solver thread: the GUI, its kinematic re-plans and the solve share the machine
-            options = DynamicOptions.for_robot(self.session.robot, {"solver.threads": 1})
-            self.iteration_budget = options.solver.max_iterations
-            request = JobRequest.for_plan(result.plan, where=self.session.path, robot_path=self.session.robot_path,
-                                          options=options.to_dict())
-            self.job = DynamicJob(request, on_change=self.on_job_change, target=self.dynamic_target)
-            self.plots.show_cost([])
-            self.job.start()
-            self.cancel_button.disabled = False
-        except BaseException:
-            self.run_button.disabled = False
-            raise
+    # -- dynamic result -------------------------------------------------------------------------
+    def on_dynamic_result(self, plan: DynamicPlan) -> None:
+        """A dynamic job finished (its poll thread): play it back, say whether it is still current."""
+        self.mark_dynamic()
+        if len(plan.q) and not self.dynamics.stale:
+            self.source.value = DYNAMIC_POSE
 
-    @guarded
-    def on_cancel(self) -> None:
-        job = self.job
-        self.cancel_requested_at = time.perf_counter()
-        if job is not None:
-            self.job_status.content = "cancelling…"
-            threading.Thread(target=job.cancel, name="mcplan-cancel", daemon=True).start()
-
-    def on_job_change(self, state: JobState) -> None:
-        """Runs on the job's poll thread: progress bar, status, plots, playback data."""
-        if state.status in ACTIVE:
-            iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
-            self.job_status.content = f"⏳ dynamic job: {iteration}"
-            self.progress.value = float(min(100.0, 100.0 * state.iteration / self.iteration_budget))
-            if state.history and len(state.history) % 2 == 0:
-                self.plots.show_cost(state.history)
-            return
-        self.run_button.disabled = False
-        self.cancel_button.disabled = True
-        if state.status is JobStatus.DONE:
-            self.progress.value = 100.0
-            self.dynamic = plan = state.result
-            self.plots.show_result(plan, self.session.robot.torque_limit)
-            report = plan.report
-            self.job_status.content = (f"✅ dynamic job done in {state.ended_at - state.started_at:.1f} s: {report.status}, "
-                                       f"{report.iterations} iterations, cost {report.cost:.4g}")
-            if len(plan.q):
-                self.source.value = "dynamic result"
-        elif state.status is JobStatus.CANCELLED:
-            self.job_status.content = f"⏹ dynamic job cancelled after {state.iteration} iterations"
+    def mark_dynamic(self) -> None:
+        """Show everywhere whether the dynamic result is current: the pose picker, the summary, the
+        export note and its re-run button. A stale result is never played back unless picked."""
+        stale = self.dynamics.stale
+        label = DYNAMIC_POSE + (" (stale)" if stale else "")
+        if self.source.options[1] != label:
+            picked = self.source.value != KINEMATIC_POSE
+            self.source.options = [KINEMATIC_POSE, label]
+            self.source.value = KINEMATIC_POSE if stale or not picked else label
+        self.dynamics.refresh()
+        if self.dynamics.result is None:
+            self.export_note.content = EXPORT_NOTE_KINEMATIC
         else:
-            first = (state.error or "unknown error").strip().splitlines()[0]
-            self.job_status.content = f"<span style='color:#dc1e1e'>❌ dynamic job failed: {first}</span>"
-        self.plots.show_cost(state.history)
+            self.export_note.content = EXPORT_NOTE_STALE if stale else EXPORT_NOTE_BOTH
+        self.rerun_button.disabled = not stale
 
     # -- export -------------------------------------------------------------------------------
     def _download(self, event, name: str, content: bytes) -> None:
@@ -278,7 +247,11 @@ class Workbench:
         if result is None or result.plan is None:
             raise ValueError("no plan to export yet")
         name = Path(str(self.session.path or "plan")).name.replace(".seq.toml", "") + ".plan.json"
-        self._download(event, name, export.plan_json(result.plan, self.dynamic))
+        dynamic = self.dynamics.fresh_result()
+        self._download(event, name, export.plan_json(result.plan, dynamic))
+        if self.dynamics.stale:
+            self.set_status(f"{badge('KINEMATIC ONLY', STALE)} exported {name} without the dynamic result, which is stale "
+                            "(the sequence changed since): re-run dynamics to export both")
 
     @guarded
     def on_download_html(self, event=None) -> None:
@@ -293,8 +266,9 @@ class Workbench:
 
     def close(self) -> None:
         self._stop.set()
-        if self.job is not None and self.job.running:
-            self.job.cancel()
+        job = self.dynamics.job
+        if job is not None and job.running:
+            job.cancel()
         self.session.close()
 
 

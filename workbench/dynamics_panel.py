@@ -1,0 +1,128 @@
+"""The Dynamics tab: run and cancel the dynamic stage in its worker process (workbench.jobs), its
+progress, a compact summary of the result with the full report in a collapsed folder, and the plots.
+
+The result belongs to the kinematic plan it was solved from: `generation` is that plan's session
+generation. Any later edit makes the result stale (`stale`): the summary, the status and the export
+say so, and the export leaves a stale result out. The panel knows the workbench only through
+`PanelHost` (workbench.host).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+from planner_core.dynamic.options import DynamicOptions
+from planner_core.dynamic.result import DynamicPlan
+
+from .dynamic_summary import BAD, BUSY, STALE, badge, report_markdown, summary_markdown
+from .guard import guarded
+from .host import PanelHost
+from .jobs import ACTIVE, DynamicJob, JobRequest, JobState, JobStatus
+from .plots import Plots
+
+
+class DynamicsPanel:
+    """The Dynamics tab's handles and the latest dynamic result (`result`, None until one is done)."""
+
+    def __init__(self, host: PanelHost, target: str, on_result: Callable[[DynamicPlan | None], None]):
+        self.host, self.target, self.on_result = host, target, on_result
+        self.syncing = 0
+        self.job: DynamicJob | None = None
+        self.result: DynamicPlan | None = None
+        self.generation = -1           # session generation of the kinematic plan `result` was solved from
+        self.job_generation = -1       # that of the running job
+        self.wall_s = 0.0
+        self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
+        self.cancel_requested_at = 0.0
+        gui = host.server.gui
+        self.run_button = gui.add_button("Run dynamics", icon="player-play", color="green")
+        self.run_button.on_click(lambda _: self.on_run())
+        self.cancel_button = gui.add_button("Cancel", icon="player-stop", color="red", disabled=True)
+        self.cancel_button.on_click(lambda _: self.on_cancel())
+        self.progress = gui.add_progress_bar(0.0, animated=False)
+        self.job_status = gui.add_markdown("No dynamic job yet.")
+        with gui.add_folder("Full report", expand_by_default=False):
+            self.report = gui.add_markdown("No dynamic result yet.")
+        self.plots = Plots(host.server)
+
+    def set_status(self, text: str, error: bool = False) -> None:
+        self.host.set_status(text, error=error)
+
+    @property
+    def stale(self) -> bool:
+        """A result exists and the sequence was edited after the plan it was solved from."""
+        return self.result is not None and self.host.session.generation != self.generation
+
+    def fresh_result(self) -> DynamicPlan | None:
+        """The result if it still belongs to the current kinematic plan, else None."""
+        return None if self.stale else self.result
+
+    def clear(self) -> None:
+        """Robot or scene replaced: the result no longer applies."""
+        self.result = None
+        self.job_status.content = "No dynamic job yet."
+        self.report.content = "No dynamic result yet."
+
+    def refresh(self) -> None:
+        """Redraw the summary (after an edit it says the result is stale)."""
+        if self.result is not None and (self.job is None or not self.job.running):
+            self.job_status.content = summary_markdown(self.result.report, self.wall_s, self.stale)
+
+    @guarded
+    def on_run(self) -> None:
+        if self.job is not None and self.job.running:
+            return
+        result = self.host.session.result
+        if result is None or result.plan is None:
+            raise ValueError("no kinematic plan to start from: fix the sequence first")
+        self.run_button.disabled = True
+        try:
+            # one solver thread: the GUI, its kinematic re-plans and the solve share the machine
+            options = DynamicOptions.for_robot(self.host.session.robot, {"solver.threads": 1})
+            self.iteration_budget = options.solver.max_iterations
+            request = JobRequest.for_plan(result.plan, where=self.host.session.path, robot_path=self.host.session.robot_path,
+                                          options=options.to_dict())
+            self.job_generation = result.generation
+            self.job = DynamicJob(request, on_change=self.on_job_change, target=self.target)
+            self.plots.show_cost([])
+            self.job.start()
+            self.cancel_button.disabled = False
+        except BaseException:
+            self.run_button.disabled = False
+            raise
+
+    @guarded
+    def on_cancel(self) -> None:
+        job = self.job
+        self.cancel_requested_at = time.perf_counter()
+        if job is not None:
+            self.job_status.content = "cancelling…"
+            threading.Thread(target=job.cancel, name="mcplan-cancel", daemon=True).start()
+
+    def on_job_change(self, state: JobState) -> None:
+        """Runs on the job's poll thread: progress bar, summary, plots, playback data."""
+        if state.status in ACTIVE:
+            iteration = f"iteration {state.iteration}, cost {state.cost:.4g}" if state.history else state.stage or "starting"
+            self.job_status.content = f"{badge('RUNNING', BUSY)} dynamic job: {iteration}"
+            self.progress.value = float(min(100.0, 100.0 * state.iteration / self.iteration_budget))
+            if state.history and len(state.history) % 2 == 0:
+                self.plots.show_cost(state.history)
+            return
+        self.run_button.disabled = False
+        self.cancel_button.disabled = True
+        if state.status is JobStatus.DONE:
+            self.progress.value = 100.0
+            self.result, self.generation = state.result, self.job_generation
+            self.wall_s = state.ended_at - state.started_at
+            self.plots.show_result(state.result, self.host.session.robot.torque_limit)
+            self.job_status.content = summary_markdown(state.result.report, self.wall_s, self.stale)
+            self.report.content = report_markdown(state.result.report)
+            self.on_result(state.result)
+        elif state.status is JobStatus.CANCELLED:
+            self.job_status.content = f"{badge('CANCELLED', STALE)} dynamic job cancelled after {state.iteration} iterations"
+        else:
+            first = (state.error or "unknown error").strip().splitlines()[0]
+            self.job_status.content = f"{badge('FAILED', BAD)} dynamic job failed: {first}"
+        self.plots.show_cost(state.history)
