@@ -63,9 +63,10 @@ def read_inputs(path: str | Path, robot_path: SearchPath = None) -> Inputs:
     return inputs
 
 
-def load_plan(document: dict, where: str | Path, robot_path: SearchPath = None) -> LoadedPlan:
-    """The inputs and the kinematic plan of a plan document; `where` names it in errors."""
-    inputs = load_inputs(sequence_from_table(document["sequence"], Path(where)), robot_path)
+def load_plan(document: dict, where: str | Path, robot_path: SearchPath = None, reuse: Inputs | None = None) -> LoadedPlan:
+    """The inputs and the kinematic plan of a plan document; `where` names it in errors; the scene
+    and robot of `reuse` are kept where the document names the same ones (load_inputs)."""
+    inputs = load_inputs(sequence_from_table(document["sequence"], Path(where)), robot_path, reuse=reuse)
     plan = kinematic_plan_from_dict(document, where, inputs.scene, inputs.robot)
     return LoadedPlan(inputs, plan, document)
 

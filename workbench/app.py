@@ -119,6 +119,8 @@ class Workbench:
             self.view.draw_plan(result.plan, result.sequence)
             self.editor.flag(set(), set())
             self.set_status(f"{badge('OK', GOOD)} {result.message}{stale}")
+            if self.dynamics.needs_spare():
+                threading.Thread(target=self.dynamics.prewarm, name="mcplan-prewarm", daemon=True).start()
         else:
             frames = result.violation_frames()
             self.view.highlight_error(frames)
@@ -266,9 +268,7 @@ class Workbench:
 
     def close(self) -> None:
         self._stop.set()
-        job = self.dynamics.job
-        if job is not None and job.running:
-            job.cancel()
+        self.dynamics.close()
         self.session.close()
 
 

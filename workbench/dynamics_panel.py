@@ -1,6 +1,9 @@
 """The Dynamics tab: run and cancel the dynamic stage in its worker process (workbench.jobs), its
 progress, a compact summary of the result with the full report in a collapsed folder, and the plots.
 
+A worker process is spawned ahead of the next job (`prewarm`, after the first plan and after every
+job) with the robot and scene loaded, so that Run starts solving at once.
+
 The result belongs to the kinematic plan it was solved from: `generation` is that plan's session
 generation. Any later edit makes the result stale (`stale`): the summary, the status and the export
 say so, and the export leaves a stale result out. The panel knows the workbench only through
@@ -19,7 +22,7 @@ from planner_core.dynamic.result import DynamicPlan
 from .dynamic_summary import BAD, BUSY, STALE, badge, report_markdown, summary_markdown
 from .guard import guarded
 from .host import PanelHost
-from .jobs import ACTIVE, DynamicJob, JobRequest, JobState, JobStatus
+from .jobs import ACTIVE, DynamicJob, JobRequest, JobState, JobStatus, Worker, warm_key
 from .plots import Plots
 
 
@@ -36,6 +39,8 @@ class DynamicsPanel:
         self.wall_s = 0.0
         self.iteration_budget = DynamicOptions().solver.max_iterations   # for the progress bar
         self.cancel_requested_at = 0.0
+        self.spare: Worker | None = None     # the worker the next job runs on
+        self._spare_lock = threading.Lock()
         gui = host.server.gui
         self.run_button = gui.add_button("Run dynamics", icon="player-play", color="green")
         self.run_button.on_click(lambda _: self.on_run())
@@ -70,6 +75,52 @@ class DynamicsPanel:
         if self.result is not None and (self.job is None or not self.job.running):
             self.job_status.content = summary_markdown(self.result.report, self.wall_s, self.stale)
 
+    def request(self, plan) -> JobRequest:
+        """The job request for kinematic `plan`, with the robot's default dynamic options (those of
+        `mcplan plan --dynamic` and bench/dynamic.py: the same solve as from a script)."""
+        session = self.host.session
+        options = DynamicOptions.for_robot(session.robot)
+        return JobRequest.for_plan(plan, where=session.path, robot_path=session.robot_path, options=options.to_dict())
+
+    def key(self) -> tuple:
+        session = self.host.session
+        return warm_key(session.sequence.robot, session.sequence.environment, session.robot_path)
+
+    def needs_spare(self) -> bool:
+        """No worker suited to the current robot and scene waits, and no job runs (they would share
+        the cores)."""
+        spare = self.spare
+        busy = self.job is not None and self.job.running
+        return not busy and (spare is None or not spare.suits(self.target, self.key()))
+
+    def prewarm(self) -> None:
+        """Spawn the next job's worker, preloading the current plan's robot and scene, if needed."""
+        result = self.host.session.result
+        if result is None or result.plan is None or not self.needs_spare():
+            return
+        request = self.request(result.plan)
+        with self._spare_lock:
+            if self.spare is not None:
+                self.spare.stop()
+            self.spare = Worker.spawn(self.target, request)
+
+    def take_spare(self) -> Worker | None:
+        """The waiting worker if it suits the current robot and scene (else it is stopped)."""
+        with self._spare_lock:
+            spare, self.spare = self.spare, None
+        if spare is not None and not spare.suits(self.target, self.key()):
+            spare.stop()
+            return None
+        return spare
+
+    def close(self) -> None:
+        if self.job is not None and self.job.running:
+            self.job.cancel()
+        with self._spare_lock:
+            if self.spare is not None:
+                self.spare.stop()
+                self.spare = None
+
     @guarded
     def on_run(self) -> None:
         if self.job is not None and self.job.running:
@@ -79,13 +130,10 @@ class DynamicsPanel:
             raise ValueError("no kinematic plan to start from: fix the sequence first")
         self.run_button.disabled = True
         try:
-            # one solver thread: the GUI, its kinematic re-plans and the solve share the machine
-            options = DynamicOptions.for_robot(self.host.session.robot, {"solver.threads": 1})
-            self.iteration_budget = options.solver.max_iterations
-            request = JobRequest.for_plan(result.plan, where=self.host.session.path, robot_path=self.host.session.robot_path,
-                                          options=options.to_dict())
+            request = self.request(result.plan)
+            self.iteration_budget = DynamicOptions.from_dict(request.options).solver.max_iterations
             self.job_generation = result.generation
-            self.job = DynamicJob(request, on_change=self.on_job_change, target=self.target)
+            self.job = DynamicJob(request, on_change=self.on_job_change, target=self.target, worker=self.take_spare())
             self.plots.show_cost([])
             self.job.start()
             self.cancel_button.disabled = False
@@ -126,3 +174,4 @@ class DynamicsPanel:
             first = (state.error or "unknown error").strip().splitlines()[0]
             self.job_status.content = f"{badge('FAILED', BAD)} dynamic job failed: {first}"
         self.plots.show_cost(state.history)
+        threading.Thread(target=self.prewarm, name="mcplan-prewarm", daemon=True).start()

@@ -10,6 +10,13 @@ callback and a multiprocessing Event as `cancel`. Messages come back through a m
     ("stage", text) | ("progress", iteration, cost, gap) | ("done", DynamicPlan.to_json_dict()) | ("error", text)
 
 and the poll thread in the GUI process turns the result back into a DynamicPlan (JobState.result).
+
+A `Worker` can be spawned ahead of its job (`Worker.spawn(target, warm)`): it imports the dynamic
+stage and loads the robot and scene of `warm` (a JobRequest of the current plan), then waits for its
+request, so that a job started on it begins solving at once. Measured on this machine (bench/workbench.py):
+process start and imports, then loading the robot, cost seconds before the solve; a warm worker
+moves both before the click. The worker runs at a lower priority (nice +5) so that the GUI process
+keeps the cores it needs.
 Cancel sets the event (the solver stops after its current iteration); a process still alive after
 `CANCEL_GRACE_S` is terminated, then killed, so a cancel always completes within a second (0.85 s at
 most). A child that dies without a message (a crash, `kill -9`) is reported with its exit code or
@@ -86,24 +93,53 @@ def absolute_references(sequence: MotionSequence) -> MotionSequence:
     return replace(sequence, robot=fix(sequence.robot), environment=fix(sequence.environment))
 
 
+def warm_key(robot: str, environment: str, robot_path: str | None) -> tuple:
+    """What a preloaded worker must share with a job to run it: the robot and environment references
+    (made absolute as JobRequest.for_plan makes them) and the model search path."""
+    sequence = absolute_references(MotionSequence(robot=robot, environment=environment, segments=(), seeds=()))
+    return sequence.robot, sequence.environment, robot_path
+
+
 def resolve_target(target: str) -> Callable:
     """The function `module:name` names."""
     module, _, name = target.partition(":")
     return getattr(importlib.import_module(module), name)
 
 
-def _child(target: str, request: JobRequest, messages, cancel) -> None:
-    """Entry point of the worker process (top level: spawn must import it)."""
+WORKER_NICE = 5
+
+
+def _warm_inputs(warm: JobRequest | None):
+    """The robot and scene of `warm`'s plan, loaded ahead of the job (None: nothing to preload)."""
+    if warm is None:
+        return None
+    from pathlib import Path
+
+    from planner_core.inputs import load_inputs
+    from planner_core.sequence import sequence_from_table
+
+    return load_inputs(sequence_from_table(warm.plan["sequence"], Path(warm.where)), warm.robot_path)
+
+
+def _child(target: str, requests, messages, cancel, warm: JobRequest | None) -> None:
+    """Entry point of the worker process (top level: spawn must import it): preload, then wait for
+    the request and solve it."""
     exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.nice(WORKER_NICE)
     try:
-        messages.put(("stage", "loading robot, scene and kinematic plan"))
         from planner_core.dynamic.options import DynamicOptions
         from planner_core.inputs import load_plan
 
-        loaded = load_plan(request.plan, request.where, request.robot_path)
-        options = None if request.options is None else DynamicOptions.from_dict(request.options)
         function = resolve_target(target)
+        try:
+            reuse = _warm_inputs(warm)
+        except Exception:   # a bad preload costs only the time it took: the request loads its own
+            reuse = None
+        request = requests.get()
+        messages.put(("stage", "loading robot, scene and kinematic plan"))
+        loaded = load_plan(request.plan, request.where, request.robot_path, reuse=reuse)
+        options = None if request.options is None else DynamicOptions.from_dict(request.options)
         messages.put(("stage", "dynamic solve"))
 
         def progress(iteration, cost, gap=float("nan")):
@@ -140,19 +176,50 @@ class JobState:
     ended_at: float = 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class Worker:
+    """A spawned worker process waiting for one request (see the module docstring)."""
+
+    target: str
+    warm: JobRequest | None
+    process: object
+    requests: object
+    messages: object
+    cancel: object
+
+    @classmethod
+    def spawn(cls, target: str = DEFAULT_TARGET, warm: JobRequest | None = None) -> "Worker":
+        context = mp.get_context("spawn")
+        requests, messages, cancel = context.Queue(), context.Queue(), context.Event()
+        process = context.Process(target=_child, args=(target, requests, messages, cancel, warm),
+                                  name="mcplan-dynamic", daemon=True)
+        process.start()
+        return cls(target, warm, process, requests, messages, cancel)
+
+    def suits(self, target: str, key: tuple) -> bool:
+        """Alive, running `target`, and preloaded with the robot and scene of `key` (warm_key)."""
+        return self.process.is_alive() and self.target == target and self.warm is not None and \
+            warm_key(self.warm.plan["sequence"]["robot"], self.warm.plan["sequence"]["environment"], self.warm.robot_path) == key
+
+    def stop(self) -> None:
+        self.process.terminate()
+        self.process.join(1.0)
+        if self.process.is_alive():
+            self.process.kill()
+
+
 class DynamicJob:
-    """One run of the dynamic stage in a spawned process; `on_change(state)` after every message."""
+    """One run of the dynamic stage in a spawned process; `on_change(state)` after every message.
+    `worker`: a Worker spawned ahead (Worker.spawn) to run it on; None spawns one at start()."""
 
     def __init__(self, request: JobRequest, on_change: Callable[[JobState], None] | None = None,
-                 target: str = DEFAULT_TARGET):
+                 target: str = DEFAULT_TARGET, worker: Worker | None = None):
         self.request, self.target = request, target
         self.on_change = on_change
         self.state = JobState()
-        context = mp.get_context("spawn")
-        self._messages = context.Queue()
-        self._cancel = context.Event()
-        self._process = context.Process(target=_child, args=(target, request, self._messages, self._cancel),
-                                        name="mcplan-dynamic", daemon=True)
+        self.worker = worker
+        self.prewarmed = worker is not None
+        self._process = self._messages = self._cancel = None
         self._poller = threading.Thread(target=self._poll, name="mcplan-dynamic-poll", daemon=True)
         self._finished = threading.Event()
         self._finish_lock = threading.Lock()
@@ -166,13 +233,19 @@ class DynamicJob:
 
     def start(self) -> None:
         self.state.status, self.state.started_at = JobStatus.STARTING, time.perf_counter()
-        self._process.start()
+        if self.worker is None:
+            self.worker = Worker.spawn(self.target)
+        self._process, self._messages, self._cancel = self.worker.process, self.worker.messages, self.worker.cancel
+        self.worker.requests.put(self.request)
         self._poller.start()
         self._notify()
 
     def cancel(self) -> None:
         """Ask the solver to stop; terminate the process if it is still alive after the grace."""
         if self._finished.is_set():
+            return
+        if self._process is None:      # never started
+            self._finish(JobStatus.CANCELLED, None)
             return
         self._cancel.set()
         with self._process_lock:
