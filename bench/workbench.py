@@ -1,80 +1,195 @@
-"""Workbench latency bench (prints JSON).
+"""Workbench latency bench (prints JSON), on the G1 knee-knocker.
 
+    python bench/workbench.py [--edits 8] [--skip-first-plan] [--skip-dynamic] [--json out.json]
+
+first_plan: `mcplan serve` in a subprocess (it prints its URL once the first plan is computed and
+drawn); from that line to the GUI's tabs, then to the first plan's status ("plan ok"), shown in a
+chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. Under software WebGL
+(swiftshader) the page takes seconds to take in the scene's meshes before the status update behind them.
 edit_to_draw_ms: from a target edit (the LH target of segment 1 moved by ±2 cm through its GUI
-handle, as a browser edit arrives) to the new trajectory sent to the browser (SceneView draw done),
-on the G1 knee-knocker; bar ≤ 250 ms median.
-callback_during_job_ms: durations of time-slider callbacks (pose the robot, move markers) while a
-dynamic job runs in its worker process; bar: none over 50 ms.
+handle, as a browser edit arrives) to the new trajectory sent to the browser (SceneView draw done).
+Bar: median <= 150 ms.
+callback_during_job_ms: time-slider callbacks (pose the robot, move markers) while the dynamic job
+runs in its worker process. Bar: none over 50 ms.
+dynamic: the same G1 solve three ways: (a) from a script (plan_dynamic in this process, the robot's
+default options, wall time around the call, as bench/dynamic.py), (b) a workbench job on the worker
+spawned ahead (Run pressed once it has preloaded), (c) a job as before this bench's fix: a worker
+spawned at Run, with solver.threads = 1. For the jobs the phases are split: start to the request
+received (process start and imports), to the solve starting (loading robot, scene, plan), to done.
+Bar: (b) / (a) <= 1.3.
+The machine is shared: `uptime`'s load is printed beside the figures.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import re
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
 # this file is named like the package: drop bench/ from the path so `workbench` is the package
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
-import viser  # noqa: E402
 
-from workbench.app import build_app  # noqa: E402
-from workbench.session import Session, packaged_sequences
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+SEQUENCE = "g1_knee_knocker"
 
 
-def main(edits: int = 8, slider_moves: int = 100, target: str = "planner_core.dynamic:plan_dynamic") -> dict:
-    session = Session.open(str(packaged_sequences()["g1_knee_knocker"]))
+def load() -> str:
+    """`uptime`'s load averages (1, 5, 15 min)."""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def first_plan() -> dict:
+    """`mcplan serve` started; seconds from its URL line to "plan ok" in the page."""
+    from playwright.sync_api import sync_playwright
+
+    port = 8700 + os.getpid() % 200
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)   # open before, as a user's is
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            return served_first_plan(page, port)
+        finally:
+            browser.close()
+
+
+def served_first_plan(page, port: int) -> dict:
+    started = time.perf_counter()
+    server = subprocess.Popen([sys.executable, "-m", "workbench.cli", "serve", SEQUENCE, "--port", str(port), "--no-token"],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        url = None
+        for line in server.stdout:
+            found = re.search(r"on (http://\S+)", line)
+            if found:
+                url = found.group(1)
+                break
+        announced = time.perf_counter()
+        if url is None:
+            raise RuntimeError("mcplan serve exited without printing its URL")
+        page.goto(url)
+        page.get_by_role("tab", name="Sequence").wait_for(timeout=120_000)
+        gui = time.perf_counter()
+        page.get_by_text("plan ok").first.wait_for(timeout=120_000)
+        shown = time.perf_counter()
+        return {"start_to_url_s": round(announced - started, 2), "url_to_gui_shown_s": round(gui - announced, 2),
+                "url_to_plan_shown_s": round(shown - announced, 2),
+                "bar_s": 1.5, "bar_met": shown - announced <= 1.5}
+    finally:
+        server.terminate()
+        server.wait(10)
+
+
+def edits(wb, session, count: int) -> dict:
+    wb.editor.segment_dropdown.value = "1"
+    handle = wb.editor.targets["LH"]
+    base = np.array(handle.value)
+    latencies, plan_ms = [], []
+    for k in range(count):
+        draws = wb.view.draw_count
+        started = time.perf_counter()
+        handle.value = tuple(base + [0.0, 0.0, 0.02 * (1 if k % 2 == 0 else -1)])
+        result = session.wait_for(session.generation, 60.0)
+        if not result.ok or wb.view.draw_count == draws:
+            raise RuntimeError(f"edit {k} did not produce a new plan: {result.message}")
+        latencies.append(1e3 * (wb.view.last_draw_at - started))
+        plan_ms.append(1e3 * result.plan.timings_s["total"])
+    median = statistics.median(latencies)
+    return {"median": round(median, 1), "max": round(max(latencies), 1), "samples": [round(x, 1) for x in latencies],
+            "plan_total_ms_median": round(statistics.median(plan_ms), 1), "bar_ms": 150.0, "bar_met": median <= 150.0}
+
+
+def script_solve(session) -> float:
+    from planner_core.dynamic import plan_dynamic
+
+    plan = session.result.plan
+    started = time.perf_counter()
+    plan_dynamic(plan, session.robot, session.scene)
+    return time.perf_counter() - started
+
+
+def workbench_job(wb, cold: bool, slider_moves: int = 0) -> dict:
+    """Press Run (on the spare worker, or as before the fix: a new worker, one thread); phases in s."""
+    from workbench.jobs import DynamicJob
+
+    panel = wb.dynamics
+    marks: dict[str, float] = {}
+    original = panel.on_job_change
+
+    def on_change(state):
+        marks.setdefault(state.stage or state.status.value, time.perf_counter())
+        original(state)
+
+    if cold:
+        request = panel.request(wb.session.result.plan)
+        request.options["solver"]["threads"] = 1
+        job = DynamicJob(request, on_change=on_change, target=panel.target)
+        panel.job = job
+        job.start()
+    else:
+        spare_ready = panel.spare is not None and panel.spare.ready.wait(120.0)
+        panel.on_job_change = on_change
+        panel.on_run()
+        job = panel.job
+        if not spare_ready or not job.prewarmed:
+            raise RuntimeError("the workbench job did not run on a preloaded worker")
+    wb.callback_ms.clear()
+    duration = float(wb.session.sequence.times[-1])
+    for k in range(slider_moves):
+        if not job.running:
+            break
+        wb.time_slider.value = round(duration * (k % 50) / 50.0 + 0.01, 3)
+        time.sleep(0.05)
+    state = job.wait(600.0)
+    panel.on_job_change = original
+    if state.status != "done":
+        raise RuntimeError(f"the job ended {state.status}: {state.error}")
+    start, request_in = state.started_at, marks.get("loading robot, scene and kinematic plan", state.started_at)
+    solving = marks.get("dynamic solve", request_in)
+    return {"wall_s": round(state.ended_at - start, 2), "start_to_request_s": round(request_in - start, 2),
+            "loading_s": round(solving - request_in, 2), "solve_s": round(state.ended_at - solving, 2),
+            "iterations": state.result.report.iterations, "status": str(state.result.report.status),
+            "callbacks_ms_max": round(max(wb.callback_ms), 1) if wb.callback_ms else None}
+
+
+def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool = True) -> dict:
+    import viser
+
+    from workbench.app import build_app
+    from workbench.session import Session, packaged_sequences
+
+    out = {"sequence": SEQUENCE, "load_at_start": load()}
+    if with_first_plan:
+        out["first_plan"] = first_plan()
+    session = Session.open(str(packaged_sequences()[SEQUENCE]))
     server = viser.ViserServer(host="127.0.0.1", port=0)
-    wb = build_app(server, session, dynamic_target=target)
+    wb = build_app(server, session)
     try:
         session.wait_for(0, 60.0)
-        wb.editor.segment_dropdown.value = "1"
-        handle = wb.editor.targets["LH"]
-        base = np.array(handle.value)
-        latencies, plan_ms, stages = [], [], []
-        for k in range(edits):
-            draws = wb.view.draw_count
-            started = time.perf_counter()
-            handle.value = tuple(base + [0.0, 0.0, 0.02 * (1 if k % 2 == 0 else -1)])
-            result = session.wait_for(session.generation, 60.0)
-            if not result.ok or wb.view.draw_count == draws:
-                raise RuntimeError(f"edit {k} did not produce a new plan: {result.message}")
-            latencies.append(1e3 * (wb.view.last_draw_at - started))
-            plan_ms.append(1e3 * result.plan.timings_s["total"])
-            stages.append({k2: round(1e3 * v, 1) for k2, v in result.plan.timings_s.items()})
-        wb.callback_ms.clear()
-        wb.dynamics.on_run()
-        time.sleep(3.0)   # the worker is loading, planning and solving: CPU-bound in its own process
-        job_status = wb.dynamics.job.state.status if wb.dynamics.job else "none"
-        duration = float(session.sequence.times[-1])
-        for k in range(slider_moves):
-            if wb.dynamics.job is None or not wb.dynamics.job.running:
-                break
-            wb.time_slider.value = round(duration * (k % 50) / 50.0 + 0.01, 3)
-            time.sleep(0.05)
-        measured_during_job = len(wb.callback_ms)
-        iterations = wb.dynamics.job.state.iteration if wb.dynamics.job else 0
-        if wb.dynamics.job is not None and wb.dynamics.job.running:
-            wb.dynamics.job.cancel()
-        out = {
-            "sequence": "g1_knee_knocker",
-            "edit_to_draw_ms": {"median": round(statistics.median(latencies), 1), "max": round(max(latencies), 1),
-                                "samples": [round(x, 1) for x in latencies]},
-            "edit_bar_ms": 250.0,
-            "edit_bar_met": statistics.median(latencies) <= 250.0,
-            "plan_total_ms_median": round(statistics.median(plan_ms), 1),
-            "plan_stages_ms_last": stages[-1],
-            "callback_during_job_ms": {"count": measured_during_job,
-                                       "max": round(max(wb.callback_ms), 2) if wb.callback_ms else None,
-                                       "median": round(statistics.median(wb.callback_ms), 2) if wb.callback_ms else None},
-            "callback_bar_ms": 50.0,
-            "callback_bar_met": bool(wb.callback_ms) and max(wb.callback_ms) <= 50.0,
-            "job": {"target": target, "status_when_measured": job_status, "iterations_reached": iterations,
-                    "error": (wb.dynamics.job.state.error or "").splitlines()[0] if wb.dynamics.job and wb.dynamics.job.state.error else None},
-        }
+        out["edit_to_draw_ms"] = edits(wb, session, edit_count)
+        if with_dynamic:
+            if wb.dynamics.spare is not None:
+                wb.dynamics.spare.ready.wait(120.0)    # its preload must not overlap the script's solve
+            script = script_solve(session)
+            warm = workbench_job(wb, cold=False, slider_moves=100)
+            cold = workbench_job(wb, cold=True)
+            out["dynamic"] = {"script_s": round(script, 2), "workbench_warm": warm, "workbench_cold_one_thread": cold,
+                              "ratio_warm_to_script": round(warm["wall_s"] / script, 2),
+                              "ratio_cold_to_script": round(cold["wall_s"] / script, 2), "bar": 1.3,
+                              "bar_met": warm["wall_s"] / script <= 1.3}
+            out["callback_during_job_ms_max"] = warm["callbacks_ms_max"]
+        out["load_at_end"] = load()
         return out
     finally:
         wb.close()
@@ -82,4 +197,14 @@ def main(edits: int = 8, slider_moves: int = 100, target: str = "planner_core.dy
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(), indent=1))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--edits", type=int, default=8)
+    parser.add_argument("--skip-first-plan", action="store_true")
+    parser.add_argument("--skip-dynamic", action="store_true")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    result = main(args.edits, not args.skip_first_plan, not args.skip_dynamic)
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text)

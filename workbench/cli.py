@@ -12,6 +12,7 @@ from .sweep_commands import add_sweep_commands
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
+FIRST_PLAN_TIMEOUT_S = 60.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,9 +77,17 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
     workbench = build_app(running.server, session, workspace=workspace)
-    serve_until_stopped(workbench, running.server, ready=lambda: print(
-        f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
-        f"files in {workspace.workdir}; Ctrl-C to stop", flush=True))
+
+    def ready() -> None:
+        # the first plan is computed and drawn before the URL is printed: a page that connects gets it at once
+        try:
+            session.wait_for(0, FIRST_PLAN_TIMEOUT_S)
+        except TimeoutError:
+            print(f"mcplan workbench: the first plan is still running after {FIRST_PLAN_TIMEOUT_S:.0f} s", flush=True)
+        print(f"mcplan workbench on {running.url} — {session.robot.name} in {session.scene.name!r}, "
+              f"files in {workspace.workdir}; Ctrl-C to stop", flush=True)
+
+    serve_until_stopped(workbench, running.server, ready=ready)
 
 
 def run_plan(args: argparse.Namespace) -> int:

@@ -121,7 +121,7 @@ def _warm_inputs(warm: JobRequest | None):
     return load_inputs(sequence_from_table(warm.plan["sequence"], Path(warm.where)), warm.robot_path)
 
 
-def _child(target: str, requests, messages, cancel, warm: JobRequest | None) -> None:
+def _child(target: str, requests, messages, cancel, warm: JobRequest | None, ready) -> None:
     """Entry point of the worker process (top level: spawn must import it): preload, then wait for
     the request and solve it."""
     exit_with_parent()
@@ -136,6 +136,7 @@ def _child(target: str, requests, messages, cancel, warm: JobRequest | None) -> 
             reuse = _warm_inputs(warm)
         except Exception:   # a bad preload costs only the time it took: the request loads its own
             reuse = None
+        ready.set()
         request = requests.get()
         messages.put(("stage", "loading robot, scene and kinematic plan"))
         loaded = load_plan(request.plan, request.where, request.robot_path, reuse=reuse)
@@ -186,15 +187,16 @@ class Worker:
     requests: object
     messages: object
     cancel: object
+    ready: object        # set once the worker has imported and preloaded (bench, tests)
 
     @classmethod
     def spawn(cls, target: str = DEFAULT_TARGET, warm: JobRequest | None = None) -> "Worker":
         context = mp.get_context("spawn")
-        requests, messages, cancel = context.Queue(), context.Queue(), context.Event()
-        process = context.Process(target=_child, args=(target, requests, messages, cancel, warm),
+        requests, messages, cancel, ready = context.Queue(), context.Queue(), context.Event(), context.Event()
+        process = context.Process(target=_child, args=(target, requests, messages, cancel, warm, ready),
                                   name="mcplan-dynamic", daemon=True)
         process.start()
-        return cls(target, warm, process, requests, messages, cancel)
+        return cls(target, warm, process, requests, messages, cancel, ready)
 
     def suits(self, target: str, key: tuple) -> bool:
         """Alive, running `target`, and preloaded with the robot and scene of `key` (warm_key)."""

@@ -2,8 +2,8 @@
 worker. No viser here: the GUI and the scene listen to the session.
 
 Live re-planning (docs/architecture.md): an edit only replaces the frozen MotionSequence and bumps a
-generation counter; one worker thread waits until edits stop for `debounce_s`, plans the latest
-sequence with planner_core's KinematicPlanner, and publishes the result only if no newer edit
+generation counter; one worker thread plans the latest sequence (starting at most one plan per
+`debounce_s`, so an edit after a pause is planned at once and a drag's burst is coalesced) with planner_core's KinematicPlanner, and publishes the result only if no newer edit
 arrived meanwhile (latest edit wins). Listeners run on the worker thread.
 """
 
@@ -30,7 +30,8 @@ from planner_core.scene import Scene, environments_dir
 from planner_core.sequence import MotionSequence, Segment, parse_sequence
 
 DEFAULT_SEQUENCE = "g1_knee_knocker"
-#: Edits closer together than this (s) are planned once; a dragged gizmo sends many per second.
+#: Plans start at most this often (s): an edit after a quiet spell is planned at once, the edits of a
+#: dragged gizmo (many per second) are coalesced and their latest is planned.
 DEBOUNCE_S = 0.03
 
 
@@ -131,7 +132,7 @@ class Session:
         self.input_listeners: list[Callable[[], None]] = []   # robot / scene replaced
         self._lock = threading.RLock()
         self._wake = threading.Condition(self._lock)
-        self._last_edit = 0.0
+        self._last_plan_start = 0.0
         self._planned_generation = -1
         self._published = -1
         self._stop = False
@@ -170,7 +171,6 @@ class Session:
         with self._wake:
             self.sequence = sequence
             self.generation += 1
-            self._last_edit = time.perf_counter()
             self._wake.notify_all()
             return self.generation
 
@@ -217,12 +217,13 @@ class Session:
                     self._wake.wait()
                 if self._stop:
                     return
-                # debounce: wait until edits have stopped for debounce_s
-                while not self._stop and time.perf_counter() - self._last_edit < self.debounce_s:
+                # throttle: at most one plan start per debounce_s (the first edit after a pause goes at once)
+                while not self._stop and time.perf_counter() - self._last_plan_start < self.debounce_s:
                     self._wake.wait(self.debounce_s)
                 if self._stop:
                     return
                 generation, sequence = self.generation, self.sequence
+                self._last_plan_start = time.perf_counter()
                 planner, scene = self.planner, self.scene
                 self._planned_generation = generation
             self._preview_seeds(sequence, scene)
