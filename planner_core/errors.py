@@ -8,11 +8,25 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 
 class PlannerError(Exception):
     """Base class of every error mcplan raises on purpose."""
+
+
+#: A field path's leading list entry ("segments[1]…", "seeds[0]…"), named 1-based in messages.
+NUMBERED_FIELD = re.compile(r"(segments|seeds)\[(\d+)\]")
+
+
+def field_label(field: str) -> str:
+    """How messages name a field: 1-based like the GUI, the file's own path in parentheses
+    ("segments[1].motion.LH" → "segment 2 (segments[1].motion.LH)"); other fields as they are."""
+    found = NUMBERED_FIELD.match(field)
+    if found is None:
+        return field
+    return f"{found.group(1)[:-1]} {int(found.group(2)) + 1} ({field})"
 
 
 class SpecError(PlannerError):
@@ -22,12 +36,13 @@ class SpecError(PlannerError):
         self.where = str(where)
         self.field = field
         self.problem = problem
-        super().__init__(f"{self.where}: {field}: {problem}")
+        super().__init__(f"{self.where}: {field_label(field)}: {problem}")
 
 
 @dataclass(frozen=True)
 class Violation:
-    """One non-zero slack of an elastic re-solve: who broke which constraint family, by how much (m)."""
+    """One non-zero slack of an elastic re-solve: who broke which constraint family, by how much (m).
+    `segment` is the 0-based index into the sequence's segments; messages name it 1-based, as the GUI."""
 
     segment: int | None
     frame: str | None
@@ -37,7 +52,7 @@ class Violation:
     def describe(self) -> str:
         parts = []
         if self.segment is not None:
-            parts.append(f"segment {self.segment}")
+            parts.append(f"segment {self.segment + 1}")
         if self.frame is not None:
             parts.append(self.frame)
         head = ", ".join(parts)

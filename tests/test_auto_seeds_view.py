@@ -33,12 +33,17 @@ def test_auto_seeds_are_drawn_in_their_frames_colours_and_go_with_them(server):
     plan = KinematicPlanner(scene, robot).plan(sequence)
     view.draw_plan(plan, sequence)
     auto = [s for s in plan.seeds if s.origin == "auto"]
-    assert auto and view.auto_seed_handle is not None
-    assert np.allclose(view.auto_seed_handle.points, [s.point for s in auto], atol=1e-3)  # viser sends float16
-    assert np.array_equal(view.auto_seed_handle.colors, [FRAME_COLORS[s.frame] for s in auto])
+    assert auto and len(view.auto_seed_handles) == len(auto)
+    assert np.allclose([h.position for h in view.auto_seed_handles], [s.point for s in auto])
+    assert [tuple(h.color) for h in view.auto_seed_handles] == [FRAME_COLORS[s.frame] for s in auto]
+    clicked = []
+    view.on_auto_seed_click = clicked.append
+    (entry,) = view.auto_seed_handles[0]._impl.click_cb
+    entry.callback(None)
+    assert clicked == [auto[0]]
     # given the automatic seeds as the sequence's own, the cover needs none: nothing drawn
     given = tuple(SeedSpec(s.point, frozenset({s.frame})) for s in auto)
     plain = KinematicPlanner(scene, robot).plan(dataclasses.replace(sequence, seeds=given))
     assert {s.origin for s in plain.seeds} == {"sequence"}
     view.draw_plan(plain, plain.sequence)
-    assert view.auto_seed_handle is None
+    assert view.auto_seed_handles == []

@@ -52,6 +52,15 @@ def served():
         running.server.stop()
 
 
+def dismiss_software_webgl_note(page) -> None:
+    """Close viser's "Software WebGL rendering detected" notification (this test renders with
+    swiftshader; a user's GPU shows none), as its close button would."""
+    note = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+    if note.count():
+        note.first.locator("button").first.dispatch_event("click")
+        note.first.wait_for(state="detached", timeout=10_000)
+
+
 def wait_until(predicate, timeout: float, what: str):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -85,6 +94,7 @@ def test_browser_session(served, tmp_path):
             assert np.isclose(wb.session.sequence.segments[0].motion["T"][0], 0.14)
             page.get_by_text(result.message.split(";")[0]).first.wait_for(timeout=15_000)
             page.wait_for_timeout(1500)
+            dismiss_software_webgl_note(page)
             screenshot = Path(os.environ.get(SCREENSHOT_ENV, tmp_path / "workbench.png"))
             page.screenshot(path=str(screenshot))
             assert screenshot.stat().st_size > 10_000  # a rendered page, not a blank one

@@ -90,7 +90,7 @@ def test_out_of_reach_hand_is_named(g1_knee_knocker):
     assert error.violations, str(error)
     named = {(v.segment, v.frame, v.family): v.amount for v in error.violations}
     # the hand is out of reach from segment 1 on (it stays on that hold while the torso moves on)
-    assert named.get((1, "LH", "outside its reach polytope"), 0.0) > 0.01, str(error)
+    assert named.get((0, "LH", "outside its reach polytope"), 0.0) > 0.01, str(error)   # segments[0]
     assert all(amount > 0 for amount in named.values())
     assert "segment 1, LH: outside its reach polytope by" in str(error)
 

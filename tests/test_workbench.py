@@ -22,6 +22,7 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.dynamic.result import ContactSpan, DynamicPlan  # noqa: E402
+from planner_core.frames import FRAMES  # noqa: E402
 from planner_core.inputs import load_plan  # noqa: E402
 from planner_core.plan_io import plan_to_dict  # noqa: E402
 from planner_core.sequence import parse_sequence  # noqa: E402
@@ -108,7 +109,7 @@ def test_initial_plan_is_drawn(workbench):
     assert "plan ok" in wb.status_text and "bezier" in wb.status_text
     assert set(wb.view.trajectory_handles) == {"T", "LF", "RF", "LK", "RK", "LH", "RH"}
     assert len(wb.view.robot_view.handles) == wb.session.robot.visual_model.ngeoms
-    assert sum(len(h) for h in wb.view.region_handles.values()) == len(wb.session.result.plan.regions)
+    assert sum(len(wb.view.regions.handles(f)) for f in FRAMES) == len(wb.session.result.plan.regions)
 
 
 def test_target_edit_replans_and_redraws(workbench):
@@ -155,9 +156,33 @@ def test_infeasible_target_is_named_and_highlighted(workbench):
     assert "LH" in wb.status_text and "sill" in wb.status_text
     assert "LH" in wb.view.highlighted_frames
     assert wb.editor.roles["LH"].label.startswith("⚠")
+    assert wb.editor.folders["LH"].label == "Frame LH ⚠" and wb.editor.folders["T"].label == "Frame T"
     wb.editor.targets["LH"].value = tuple(good)
     settle(wb)
     assert wb.session.result.ok and not wb.view.highlighted_frames
+    assert wb.editor.folders["LH"].label == "Frame LH"
+
+
+def test_picking_a_segment_shows_it_and_gizmos_are_grabbable(workbench):
+    wb = workbench
+    wb.editor.segment_dropdown.value = "2"
+    times = wb.session.sequence.times
+    assert wb.time_slider.value == pytest.approx(0.5 * (times[1] + times[2]), abs=0.01)
+    assert wb.time == pytest.approx(wb.time_slider.value)
+    gizmo = next(iter(wb.editor.gizmos.values()))
+    assert 0.25 <= gizmo.scale <= 0.6 and gizmo.depth_test is False
+    wb.editor.segment_dropdown.value = "1"
+
+
+def test_messages_number_segments_from_one_with_the_field_path():
+    from planner_core.errors import InfeasibleError, SpecError, Violation
+
+    error = SpecError("a.seq.toml", "segments[1].motion.LH", "expected 3 numbers")
+    assert str(error) == "a.seq.toml: segment 2 (segments[1].motion.LH): expected 3 numbers"
+    assert str(SpecError("a.seq.toml", "seeds[0].point", "x")) == "a.seq.toml: seed 1 (seeds[0].point): x"
+    assert str(SpecError("a.seq.toml", "robot", "x")) == "a.seq.toml: robot: x"
+    infeasible = InfeasibleError("bezier", (Violation(segment=0, frame="LH", family="outside its reach polytope", amount=0.1),))
+    assert "segment 1, LH" in str(infeasible)
 
 
 def test_segment_buttons_and_roles(workbench):
@@ -206,7 +231,7 @@ def test_time_slider_poses_robot_and_reach(workbench):
     assert np.allclose(wb.view.reach_handle.position, torso)
     assert np.allclose(wb.view.marker_handles["T"].position, torso)
     wb.region_toggles["LH"].value = False
-    assert all(not h.visible for h in wb.view.region_handles["LH"])
+    assert all(not h.visible for h in wb.view.regions.handles("LH"))
     wb.region_toggles["LH"].value = True
 
 
@@ -445,7 +470,7 @@ def test_friction_margin_uses_the_touched_surface_normal():
     jamb = ContactSpan("LH", 0.5, 2.0, "jamb", (0.0, 0.3, 1.0), (0.0, 1.0, 0.0), 0.5)
     forces = {"LH": np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]])}
     labels, (t, normal, margin) = force_series(np.array([0.0, 1.0, 2.0]), forces, [jamb])
-    assert labels == ["LH normal (N)", "LH friction margin (N)"]
+    assert labels == ["LH normal", "LH margin"]
     assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
     assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])
 

@@ -16,6 +16,7 @@ import numpy as np
 import viser
 
 from planner_core.dynamic.result import DynamicPlan
+from planner_core.errors import InfeasibleError
 from planner_core.frames import FRAMES, REACH_FRAMES
 from planner_core.reach import reach_polytopes
 from planner_core.sequence import MotionSequence
@@ -29,7 +30,7 @@ from .editor import Editor
 from .files import Workspace
 from .guard import guarded
 from .jobs import DEFAULT_TARGET
-from .scene_view import DEFAULT_VISIBLE_REGIONS, SceneView, interpolate_configuration
+from .scene_view import SceneView, interpolate_configuration
 from .session import PlanResult, Session
 from .sweep_panel import SweepPanel
 
@@ -60,6 +61,7 @@ class Workbench:
         self._follower: FrameFollower | None = None
         self._last_pose: np.ndarray | None = None
         self.view = SceneView(server)
+        self.view.regions.on_click = self.set_status
         server.scene.set_up_direction("+z")
         self.view.draw_environment(session.scene)
         self.view.set_robot(session.robot)
@@ -68,6 +70,7 @@ class Workbench:
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs, workspace or Workspace.at())
+        self.view.on_auto_seed_click = self.editor.on_adopt_seed
         self.sweep_panel = SweepPanel(self, tabs)
         with tabs.add_tab("View"):
             self.time_slider = gui.add_slider("Time (s)", min=0.0, max=float(session.sequence.times[-1]), step=0.02, initial_value=0.0)
@@ -81,7 +84,7 @@ class Workbench:
             with gui.add_folder("Regions per frame"):
                 self.region_toggles = {}
                 for frame in FRAMES:
-                    toggle = gui.add_checkbox(f"{frame} regions", initial_value=frame in DEFAULT_VISIBLE_REGIONS)
+                    toggle = gui.add_checkbox(f"{frame} regions", initial_value=False)   # none until asked for
                     toggle.on_update(lambda _, f=frame: self.on_region_toggle(f))
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
@@ -117,6 +120,7 @@ class Workbench:
         stale = STALE_NOTE if self.dynamics.stale else ""
         if result.ok:
             self.view.draw_plan(result.plan, result.sequence)
+            self.view.draw_failed_leg(None)
             self.editor.flag(set(), set())
             self.set_status(f"{badge('OK', GOOD)} {result.message}{stale}")
             if self.dynamics.needs_spare():
@@ -124,6 +128,7 @@ class Workbench:
         else:
             frames = result.violation_frames()
             self.view.highlight_error(frames)
+            self.view.draw_failed_leg(*self.failed_leg(result))
             self.editor.flag(result.violation_segments(), frames)
             self.set_status(f"{badge('ERROR', BAD)} {result.message}{stale}", error=True)
         self.mark_dynamic()
@@ -132,6 +137,21 @@ class Workbench:
             self.time_slider.max = duration
         self.editor.sync()
         self.show_time()
+
+    def failed_leg(self, result: PlanResult) -> tuple:
+        """(frame, start, goal) of the leg whose region path failed, or (None,): the frame's position at
+        its segment's start in the last drawn plan, and its target."""
+        error = result.error
+        if not isinstance(error, InfeasibleError) or error.stage != "region sequencing" or not error.violations:
+            return (None,)
+        violation = error.violations[0]
+        segment, frame = violation.segment, violation.frame
+        plan = self.view.plan
+        goal = result.sequence.segments[segment].motion.get(frame) if segment is not None else None
+        if plan is None or frame is None or goal is None or isinstance(goal, str):
+            return (None,)
+        start = plan.trajectories[frame].position([min(float(result.sequence.times[segment]), plan.duration)])[0]
+        return frame, start, goal
 
     def on_seeds(self, previews) -> None:
         self.view.draw_seeds(previews)
@@ -179,6 +199,9 @@ class Workbench:
     def show_time(self, t: float | None = None) -> None:
         t = self.time if t is None else t
         self.view.show_time(t, self.configuration_at(t))
+
+    def seek(self, t: float) -> None:
+        self.time_slider.value = round(min(max(t, 0.0), self.time_slider.max), 2)
 
     @guarded
     def on_time(self) -> None:

@@ -13,3 +13,11 @@ OBSTACLE_COLOR = (140, 140, 150)
 SURFACE_COLOR = (90, 160, 90)
 REGION_COLOR = (90, 200, 255)
 ERROR_COLOR = (220, 30, 30)
+
+FRAME_DESCRIPTIONS = {"T": "torso", "LF": "left foot", "RF": "right foot", "LK": "left knee", "RK": "right knee",
+                      "LH": "left hand", "RH": "right hand"}
+
+
+def frame_legend() -> str:
+    """One coloured square and name per frame (markdown; ■ is in every text font)."""
+    return " ".join(f"<span style='color:rgb{FRAME_COLORS[f]}'>■</span> {f} {FRAME_DESCRIPTIONS[f]}" for f in FRAME_COLORS)

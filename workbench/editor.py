@@ -18,17 +18,27 @@ from planner_core.frames import FOOT_OF, FRAMES
 from planner_core.sequence import AUTO
 
 from . import seqfile
+from .colors import frame_legend
 from .files import Workspace
 from .files_panel import FilesPanel
 from .guard import guarded
 from .host import PanelHost
 from .session import Session
 
-GIZMO_SCALE = 0.12
+#: Target gizmos: this fraction of the IRIS domain's diagonal, within [GIZMO_MIN_M, GIZMO_MAX_M].
+GIZMO_FRACTION, GIZMO_MIN_M, GIZMO_MAX_M = 0.08, 0.25, 0.6
+
+
+#: Target fields keep millimetres (a 1 cm step rounded typed values such as 0.355 to 0.35).
+TARGET_STEP_M = 0.001
 
 
 def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
+
+
+def folder_label(frame: str, flagged: bool = False) -> str:
+    return f"Frame {frame}" + (" ⚠" if flagged else "")
 
 
 class Editor:
@@ -47,6 +57,7 @@ class Editor:
         self.seed_gizmos: dict[int, object] = {}
         gui = self.server.gui
         with tabs.add_tab("Sequence"):
+            gui.add_markdown(frame_legend())
             self.segment_dropdown = gui.add_dropdown("Segment", options=["1"], initial_value="1")
             self.segment_dropdown.on_update(lambda _: self.on_segment_selected())
             self.add_button = gui.add_button("Add segment", icon="plus")
@@ -61,13 +72,14 @@ class Editor:
             self.down_button.on_click(lambda _: self.on_move_segment(1))
             self.duration = gui.add_number("Duration (s)", 1.0, min=0.1, max=60.0, step=0.1)
             self.duration.on_update(lambda _: self.on_duration())
-            self.roles, self.targets, self.use_normals, self.normals = {}, {}, {}, {}
+            self.roles, self.targets, self.use_normals, self.normals, self.folders = {}, {}, {}, {}, {}
             for frame in FRAMES:
-                with gui.add_folder(f"Frame {frame}", expand_by_default=frame in ("T", "LH")):
+                self.folders[frame] = gui.add_folder(folder_label(frame), expand_by_default=frame in ("T", "LH"))
+                with self.folders[frame]:
                     options = ["fixed", "motion", "free"] + ([AUTO] if frame in FOOT_OF else [])
                     self.roles[frame] = gui.add_dropdown("Role", options=options, initial_value="fixed")
                     self.roles[frame].on_update(lambda _, f=frame: self.on_role(f))
-                    self.targets[frame] = gui.add_vector3("Target (m)", (0.0, 0.0, 0.0), step=0.01)
+                    self.targets[frame] = gui.add_vector3("Target (m)", (0.0, 0.0, 0.0), step=TARGET_STEP_M)
                     self.targets[frame].on_update(lambda _, f=frame: self.on_target(f))
                     self.use_normals[frame] = gui.add_checkbox("Approach normal", False)
                     self.use_normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
@@ -112,6 +124,16 @@ class Editor:
             return result.plan.trajectories[frame].position([min(t, result.plan.duration)])[0]
         return np.asarray(self.session.robot.standing_frame_positions(self.session.scene.start)[frame])
 
+    def gizmo_scale(self) -> float:
+        """Large enough to grab at the scene's scale (m)."""
+        lower, upper = self.session.scene.domain_bounds
+        return float(np.clip(GIZMO_FRACTION * np.linalg.norm(upper - lower), GIZMO_MIN_M, GIZMO_MAX_M))
+
+    def add_gizmo(self, name: str, position: np.ndarray):
+        """A translation gizmo drawn over the robot and the scene (no depth test)."""
+        return self.server.scene.add_transform_controls(name, scale=self.gizmo_scale(), line_width=4.0, disable_rotations=True,
+                                                        depth_test=False, position=position)
+
     def segment_end(self, index: int) -> float:
         return float(self.session.sequence.times[index + 1])
 
@@ -141,6 +163,9 @@ class Editor:
                 role = AUTO
             self.roles[frame].value = role
             self.roles[frame].label = ("⚠ Role" if frame in self.flagged_frames else "Role")
+            label = folder_label(frame, frame in self.flagged_frames)
+            if self.folders[frame].label != label:      # the mark shows on a collapsed folder too
+                self.folders[frame].label = label
             target = value if (value is not None and not isinstance(value, str)) else self.frame_position(frame, end)
             self.targets[frame].value = tuple(float(v) for v in target)
             self.targets[frame].disabled = role != "motion"
@@ -171,9 +196,7 @@ class Editor:
         for frame, target in wanted.items():
             gizmo = self.gizmos.get(frame)
             if gizmo is None:
-                gizmo = self.server.scene.add_transform_controls(
-                    f"/gizmos/target_{frame}", scale=GIZMO_SCALE, disable_rotations=True, position=target,
-                )
+                gizmo = self.add_gizmo(f"/gizmos/target_{frame}", target)
                 gizmo.on_update(lambda _, f=frame: self.on_gizmo(f))
                 self.gizmos[frame] = gizmo
             elif not np.allclose(gizmo.position, target):
@@ -186,9 +209,7 @@ class Editor:
         for index, seed in enumerate(seeds):
             gizmo = self.seed_gizmos.get(index)
             if gizmo is None:
-                gizmo = self.server.scene.add_transform_controls(
-                    f"/gizmos/seed_{index}", scale=GIZMO_SCALE, disable_rotations=True, position=np.asarray(seed.point),
-                )
+                gizmo = self.add_gizmo(f"/gizmos/seed_{index}", np.asarray(seed.point))
                 gizmo.on_update(lambda _, i=index: self.on_seed_gizmo(i))
                 self.seed_gizmos[index] = gizmo
             elif not np.allclose(gizmo.position, seed.point):
@@ -216,6 +237,8 @@ class Editor:
         with self.lock:
             self.segment = self.segment_dropdown.options.index(self.segment_dropdown.value)
             self.sync()
+        times = self.session.sequence.times     # show the segment: the time cursor at its middle
+        self.wb.seek(0.5 * float(times[self.segment] + times[self.segment + 1]))
 
     @guarded
     def on_add_segment(self) -> None:
@@ -315,6 +338,15 @@ class Editor:
             sequence = seqfile.delete_seed(self.session.sequence, self.seed)
             self.seed = max(0, self.seed - 1)
             self._edit(sequence)
+
+    @guarded
+    def on_adopt_seed(self, seed) -> None:
+        """An automatic seed (planner_core.kinematic PlannedSeed) becomes a seed of the sequence."""
+        with self.lock:
+            self.seed = len(self.session.sequence.seeds)
+            self._edit(seqfile.add_seed(self.session.sequence, seed.point, frames=[seed.frame]))
+        point = ", ".join(f"{v:.2f}" for v in seed.point)
+        self.set_status(f"the automatic seed of {seed.frame} at ({point}) is now seed {self.seed + 1} of the sequence (Seeds tab)")
 
     def move_seed(self, index: int, point: np.ndarray) -> int | None:
         with self.lock:

@@ -20,3 +20,6 @@ class PanelHost(Protocol):
     def set_status(self, text: str, error: bool = False) -> None: ...
 
     def switch_inputs(self, sequence: MotionSequence) -> None: ...
+
+    def seek(self, t: float) -> None:
+        """Move the time slider (and the scene) to t (s)."""

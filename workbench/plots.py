@@ -54,7 +54,7 @@ def force_series(t: np.ndarray, forces: Mapping[str, np.ndarray],
             tangential = np.linalg.norm(f[inside] - along[:, None] * axis, axis=1)
             normal_force[inside] = along
             margin[inside] = span.mu * along - tangential
-        labels += [f"{frame} normal (N)", f"{frame} friction margin (N)"]
+        labels += [f"{frame} normal", f"{frame} margin"]
         columns += [normal_force, margin]
     if not columns:
         return [], (np.zeros(2), np.zeros(2))
@@ -70,25 +70,36 @@ def cost_series(history) -> tuple[np.ndarray, np.ndarray]:
     return it, np.log10(np.maximum(cost, 1e-12))
 
 
+#: x is a number (seconds, iterations), not a UNIX time; legends list names only, without the live
+#: values that widen them, so that they wrap below the chart instead of squeezing it.
+NUMERIC_X = {"x": {"time": False}}
+LEGEND = {"live": False}
+
+
+def axes(x: str, y: str) -> tuple[dict, dict]:
+    return {"label": x}, {"label": y}
+
+
 class Plots:
     """The three uPlot panels (server-level: shared by every tab)."""
 
     def __init__(self, server: viser.ViserServer):
         self.server = server
+        common = {"scales": NUMERIC_X, "legend": LEGEND, "aspect": 1.6}
         self.torques = server.gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.ones(2)),
             series=({"label": "t (s)"}, {"label": "max |τ|/limit", "stroke": "rgb(231, 76, 60)", "width": 2},
                     {"label": "limit", "stroke": "rgb(120, 120, 120)", "dash": [4, 4], "width": 1}),
-            title="Joint torque / limit", aspect=2.0,
+            title="Joint torque / limit", axes=axes("t (s)", "|τ| / limit"), **common,
         )
         self.forces = server.gui.add_uplot(
             data=(np.zeros(2), np.zeros(2)), series=({"label": "t (s)"}, {"label": "no contact forces yet"}),
-            title="Contact forces and friction margin", aspect=2.0,
+            title="Contact forces, friction margin (dashed)", axes=axes("t (s)", "N"), **common,
         )
         self.cost = server.gui.add_uplot(
             data=(np.zeros(2), np.zeros(2)),
             series=({"label": "iteration"}, {"label": "log10 cost", "stroke": "rgb(52, 152, 219)", "width": 2}),
-            title="Cost per iteration", aspect=2.0,
+            title="Cost per iteration", axes=axes("iteration", "log10 cost"), **common,
         )
 
     def show_cost(self, history) -> None:

@@ -21,10 +21,12 @@ from planner_core.scene import Scene
 from planner_core.sequence import MotionSequence
 
 from .colors import ERROR_COLOR, FRAME_COLORS, OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
+from .region_view import RegionView
 
 SURFACE_HALF_SIZE = 0.3   # m, drawn extent of a contact surface patch
 SAMPLES_PER_SECOND = 40   # trajectory polyline density
 MARKER_RADIUS = 0.02      # m
+AUTO_SEED_SIZE_M = 0.03
 ROBOT_DEFAULT_COLOR = (180, 180, 190)
 
 
@@ -43,6 +45,13 @@ def wxyz_from_rotation(rotation: np.ndarray) -> np.ndarray:
     return quat_wxyz_from_xyzw(pin.Quaternion(np.asarray(rotation)).coeffs())
 
 
+def dashed_segments(start: np.ndarray, goal: np.ndarray, dash: float = 0.05) -> np.ndarray:
+    """(n, 2, 3) segments of a dashed line start → goal: dashes and gaps of `dash` m."""
+    count = max(1, int(np.linalg.norm(goal - start) / (2 * dash)))
+    s = np.linspace(0.0, 1.0, 2 * count + 1)[:-1].reshape(-1, 2)
+    return (start + s[..., None] * (goal - start)).astype(np.float32)
+
+
 def polyline_segments(points: np.ndarray) -> np.ndarray:
     """(n, 3) points → (n-1, 2, 3) segments for add_line_segments."""
     return np.stack([points[:-1], points[1:]], axis=1)
@@ -52,8 +61,6 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
 # Robot
 
 
-#: Frames whose regions are shown when the page opens (all of them at once hide the robot).
-DEFAULT_VISIBLE_REGIONS = frozenset({"LF"})
 #: Visual meshes are decimated to at most this many triangles each (fast-simplification).
 MAX_FACES_PER_MESH = 1500
 
@@ -149,25 +156,28 @@ class SceneView:
     """Every scene node the workbench draws, by name. One per server (shared by all tabs)."""
 
     server: viser.ViserServer
-    region_visible: dict[str, bool] = field(default_factory=lambda: {f: f in DEFAULT_VISIBLE_REGIONS for f in FRAMES})
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
-    region_handles: dict[str, list] = field(default_factory=dict)
-    #: (frame, id(region)) -> (region, mesh handle): meshes kept across re-plans that reuse regions
-    region_meshes: dict = field(default_factory=dict)
+    regions: RegionView = None      # made in __post_init__
     trajectory_handles: dict[str, object] = field(default_factory=dict)
     knot_handles: dict[str, object] = field(default_factory=dict)
     marker_handles: dict[str, object] = field(default_factory=dict)
     seed_handles: dict[int, object] = field(default_factory=dict)
     seed_region_handles: dict[int, object] = field(default_factory=dict)
-    auto_seed_handle: object = None
+    auto_seed_handles: list = field(default_factory=list)
+    on_auto_seed_click: object = None      # Callable[[PlannedSeed], None]: a click on an automatic seed
     target_handles: list = field(default_factory=list)
     reach_handle: object = None
+    failed_leg_handle: object = None
     reach_polytopes: dict | None = None
     highlighted_frames: set = field(default_factory=set)
+    time: float = 0.0              # s, of the latest show_time
     draw_count: int = 0            # completed plan draws (tests/bench watch it)
     last_draw_at: float = 0.0      # perf_counter when the latest trajectory was sent
     lock: threading.RLock = field(default_factory=threading.RLock)
+
+    def __post_init__(self) -> None:
+        self.regions = RegionView(self.server)
 
     # -- static scene -------------------------------------------------------------------------
     def draw_environment(self, scene: Scene) -> None:
@@ -203,25 +213,9 @@ class SceneView:
         server = self.server
         with self.lock, server.atomic():
             self.plan = plan
-            # regions reused by a warm re-plan are the same objects: keep their meshes, send only new ones
-            wanted = {(frame, id(plan.regions[i])): plan.regions[i] for frame in FRAMES for i in plan.frame_regions.get(frame, ())}
-            for key in [k for k in self.region_meshes if k not in wanted or self.region_meshes[k][0] is not wanted[k]]:
-                self.region_meshes.pop(key)[1].remove()
-            self.region_handles = {}
+            self.regions.draw(plan)
             for frame in FRAMES:
                 color = FRAME_COLORS[frame]
-                handles = []
-                for region_id in plan.frame_regions.get(frame, ()):
-                    region = plan.regions[region_id]
-                    key = (frame, id(region))
-                    if key not in self.region_meshes:
-                        vertices, faces = region.polytope.faces()
-                        self.region_meshes[key] = (region, server.scene.add_mesh_simple(
-                            f"/regions/{frame}/{id(region)}", vertices, faces, color=color, opacity=0.12,
-                            flat_shading=True, visible=self.region_visible[frame],
-                        ))
-                    handles.append(self.region_meshes[key][1])
-                self.region_handles[frame] = handles
                 trajectory = plan.trajectories[frame]
                 count = max(2, int(SAMPLES_PER_SECOND * plan.duration) + 1)
                 points = trajectory.position(np.linspace(0.0, plan.duration, count))
@@ -244,17 +238,16 @@ class SceneView:
             self.last_draw_at = time.perf_counter()
 
     def _draw_auto_seeds(self, plan: KinematicPlan) -> None:
-        """The seeds the planner placed itself: small squares in their frame's colour (the seeds
-        of the Seeds tab are spheres)."""
-        auto = [s for s in plan.seeds if s.origin == "auto"]
-        if self.auto_seed_handle is not None:
-            self.auto_seed_handle.remove()
-            self.auto_seed_handle = None
-        if auto:
-            self.auto_seed_handle = self.server.scene.add_point_cloud(
-                "/auto_seeds", np.array([s.point for s in auto], dtype=np.float32),
-                colors=np.array([FRAME_COLORS[s.frame] for s in auto], dtype=np.uint8), point_size=0.03, point_shape="square",
-            )
+        """The seeds the planner placed itself: small cubes in their frame's colour (the seeds of the
+        Seeds tab are spheres); a click hands the seed to `on_auto_seed_click` (it becomes a user seed)."""
+        for handle in self.auto_seed_handles:
+            handle.remove()
+        self.auto_seed_handles = []
+        for k, seed in enumerate(s for s in plan.seeds if s.origin == "auto"):
+            handle = self.server.scene.add_box(f"/auto_seeds/{k}", dimensions=(AUTO_SEED_SIZE_M,) * 3,
+                                               color=FRAME_COLORS[seed.frame], position=np.asarray(seed.point))
+            handle.on_click(lambda _event, seed=seed: self.on_auto_seed_click and self.on_auto_seed_click(seed))
+            self.auto_seed_handles.append(handle)
 
     def _draw_targets(self, plan: KinematicPlan, sequence: MotionSequence, highlight) -> None:
         for handle in self.target_handles:
@@ -280,11 +273,24 @@ class SceneView:
                     )
             self.highlighted_frames = set(frames)
 
-    def set_region_visible(self, frame: str, visible: bool) -> None:
+    def draw_failed_leg(self, frame: str | None, start=None, goal=None) -> None:
+        """A leg whose region path failed: a dashed line from where the frame starts to its target,
+        in its colour (None: remove it)."""
         with self.lock:
-            self.region_visible[frame] = visible
-            for handle in self.region_handles.get(frame, []):
-                handle.visible = visible
+            if self.failed_leg_handle is not None:
+                self.failed_leg_handle.remove()
+                self.failed_leg_handle = None
+            if frame is None:
+                return
+            self.failed_leg_handle = self.server.scene.add_line_segments(
+                "/failed_leg", dashed_segments(np.asarray(start, float), np.asarray(goal, float)), colors=ERROR_COLOR,
+                thickness=0.012)
+
+    def set_region_visible(self, frame: str, visible: bool) -> None:
+        with self.lock, self.server.atomic():
+            self.regions.set_visible(frame, visible)
+            if self.plan is not None:
+                self.regions.highlight(self.plan, self.time)
 
     # -- time ---------------------------------------------------------------------------------
     def show_time(self, t: float, q: np.ndarray | None) -> None:
@@ -292,8 +298,10 @@ class SceneView:
         with self.lock, self.server.atomic():
             if self.robot_view is not None and q is not None:
                 self.robot_view.pose(q)
+            self.time = t
             if self.plan is None:
                 return
+            self.regions.highlight(self.plan, t)
             positions = {f: self.plan.trajectories[f].position([t])[0] for f in FRAMES}
             for frame, position in positions.items():
                 handle = self.marker_handles.get(frame)

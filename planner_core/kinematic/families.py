@@ -92,6 +92,6 @@ def explain_infeasibility(
     for block, slack in slacks:
         for segment, amount in enumerate(np.asarray(slack.value).reshape(-1)):
             if amount > SLACK_TOLERANCE:
-                found.append(Violation(segment=segment + 1, frame=block.frame, family=FAMILY_TEXT[block.family], amount=float(amount)))
+                found.append(Violation(segment=segment, frame=block.frame, family=FAMILY_TEXT[block.family], amount=float(amount)))
     found.sort(key=lambda v: -v.amount)
     return InfeasibleError(stage, tuple(found[:limit]))
