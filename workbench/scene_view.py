@@ -165,8 +165,9 @@ class SceneView:
     seed_handles: dict[int, object] = field(default_factory=dict)
     seed_region_handles: dict[int, object] = field(default_factory=dict)
     auto_seed_handles: list = field(default_factory=list)
+    auto_seed_key: tuple = ()
     on_auto_seed_click: object = None      # Callable[[PlannedSeed], None]: a click on an automatic seed
-    target_handles: list = field(default_factory=list)
+    target_handles: dict = field(default_factory=dict)
     reach_handle: object = None
     failed_leg_handle: object = None
     reach_polytopes: dict | None = None
@@ -240,25 +241,36 @@ class SceneView:
     def _draw_auto_seeds(self, plan: KinematicPlan) -> None:
         """The seeds the planner placed itself: small cubes in their frame's colour (the seeds of the
         Seeds tab are spheres); a click hands the seed to `on_auto_seed_click` (it becomes a user seed)."""
+        auto = [s for s in plan.seeds if s.origin == "auto"]
+        key = tuple((s.frame, *np.round(s.point, 6)) for s in auto)
+        if key == self.auto_seed_key:     # a warm re-plan mostly keeps them: send nothing
+            return
+        self.auto_seed_key = key
         for handle in self.auto_seed_handles:
             handle.remove()
         self.auto_seed_handles = []
-        for k, seed in enumerate(s for s in plan.seeds if s.origin == "auto"):
+        for k, seed in enumerate(auto):
             handle = self.server.scene.add_box(f"/auto_seeds/{k}", dimensions=(AUTO_SEED_SIZE_M,) * 3,
                                                color=FRAME_COLORS[seed.frame], position=np.asarray(seed.point))
             handle.on_click(lambda _event, seed=seed: self.on_auto_seed_click and self.on_auto_seed_click(seed))
             self.auto_seed_handles.append(handle)
 
     def _draw_targets(self, plan: KinematicPlan, sequence: MotionSequence, highlight) -> None:
-        for handle in self.target_handles:
-            handle.remove()
-        self.target_handles = []
-        for j, targets in enumerate(plan.planned.targets):
-            for frame, target in targets.items():
-                color = ERROR_COLOR if frame in highlight else FRAME_COLORS[frame]
-                self.target_handles.append(self.server.scene.add_box(
-                    f"/targets/{j}/{frame}", dimensions=(0.03, 0.03, 0.03), color=color, position=np.asarray(target),
-                ))
+        """One small cube per planned target; kept and moved across re-plans (only changes are sent)."""
+        wanted = {f"/targets/{j}/{frame}": (frame, np.asarray(target, dtype=float))
+                  for j, targets in enumerate(plan.planned.targets) for frame, target in targets.items()}
+        for name in [n for n in self.target_handles if n not in wanted]:
+            self.target_handles.pop(name).remove()
+        for name, (frame, target) in wanted.items():
+            color = ERROR_COLOR if frame in highlight else FRAME_COLORS[frame]
+            handle = self.target_handles.get(name)
+            if handle is None:
+                self.target_handles[name] = self.server.scene.add_box(name, dimensions=(0.03, 0.03, 0.03), color=color, position=target)
+                continue
+            if not np.allclose(handle.position, target):
+                handle.position = target
+            if tuple(handle.color) != tuple(color):
+                handle.color = color
 
     def highlight_error(self, frames: set[str]) -> None:
         """Mark the named frames' trajectories red (the last good plan stays drawn)."""
