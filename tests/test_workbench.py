@@ -171,6 +171,12 @@ def test_picking_a_segment_shows_it_and_gizmos_are_grabbable(workbench):
     assert wb.time == pytest.approx(wb.time_slider.value)
     gizmo = next(iter(wb.editor.gizmos.values()))
     assert 0.25 <= gizmo.scale <= 0.6 and gizmo.depth_test is False
+    # a greyed (not moving) frame's fields show where the plan has it at the segment's end
+    segment = wb.session.sequence.segments[1]
+    still = next(f for f in FRAMES if segment.role(f) != "motion")
+    assert wb.editor.targets[still].disabled
+    where = wb.session.result.plan.trajectories[still].position([times[2]])[0]
+    assert np.allclose(wb.editor.targets[still].value, where, atol=1e-6)
     wb.editor.segment_dropdown.value = "1"
 
 
