@@ -22,6 +22,7 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from planner_core.dynamic.result import ContactSpan, DynamicPlan  # noqa: E402
+from planner_core.frames import FRAMES  # noqa: E402
 from planner_core.inputs import load_plan  # noqa: E402
 from planner_core.plan_io import plan_to_dict  # noqa: E402
 from planner_core.sequence import parse_sequence  # noqa: E402
@@ -108,7 +109,7 @@ def test_initial_plan_is_drawn(workbench):
     assert "plan ok" in wb.status_text and "bezier" in wb.status_text
     assert set(wb.view.trajectory_handles) == {"T", "LF", "RF", "LK", "RK", "LH", "RH"}
     assert len(wb.view.robot_view.handles) == wb.session.robot.visual_model.ngeoms
-    assert sum(len(h) for h in wb.view.region_handles.values()) == len(wb.session.result.plan.regions)
+    assert sum(len(wb.view.regions.handles(f)) for f in FRAMES) == len(wb.session.result.plan.regions)
 
 
 def test_target_edit_replans_and_redraws(workbench):
@@ -155,9 +156,39 @@ def test_infeasible_target_is_named_and_highlighted(workbench):
     assert "LH" in wb.status_text and "sill" in wb.status_text
     assert "LH" in wb.view.highlighted_frames
     assert wb.editor.roles["LH"].label.startswith("⚠")
+    assert wb.editor.folders["LH"].label == "Frame LH ⚠" and wb.editor.folders["T"].label == "Frame T"
     wb.editor.targets["LH"].value = tuple(good)
     settle(wb)
     assert wb.session.result.ok and not wb.view.highlighted_frames
+    assert wb.editor.folders["LH"].label == "Frame LH"
+
+
+def test_picking_a_segment_shows_it_and_gizmos_are_grabbable(workbench):
+    wb = workbench
+    wb.editor.segment_dropdown.value = "2"
+    times = wb.session.sequence.times
+    assert wb.time_slider.value == pytest.approx(0.5 * (times[1] + times[2]), abs=0.01)
+    assert wb.time == pytest.approx(wb.time_slider.value)
+    gizmo = next(iter(wb.editor.gizmos.values()))
+    assert 0.25 <= gizmo.scale <= 0.6 and gizmo.depth_test is False
+    # a greyed (not moving) frame's fields show where the plan has it at the segment's end
+    segment = wb.session.sequence.segments[1]
+    still = next(f for f in FRAMES if segment.role(f) != "motion")
+    assert wb.editor.targets[still].disabled
+    where = wb.session.result.plan.trajectories[still].position([times[2]])[0]
+    assert np.allclose(wb.editor.targets[still].value, where, atol=1e-6)
+    wb.editor.segment_dropdown.value = "1"
+
+
+def test_messages_number_segments_from_one_with_the_field_path():
+    from planner_core.errors import InfeasibleError, SpecError, Violation
+
+    error = SpecError("a.seq.toml", "segments[1].motion.LH", "expected 3 numbers")
+    assert str(error) == "a.seq.toml: segment 2 (segments[1].motion.LH): expected 3 numbers"
+    assert str(SpecError("a.seq.toml", "seeds[0].point", "x")) == "a.seq.toml: seed 1 (seeds[0].point): x"
+    assert str(SpecError("a.seq.toml", "robot", "x")) == "a.seq.toml: robot: x"
+    infeasible = InfeasibleError("bezier", (Violation(segment=0, frame="LH", family="outside its reach polytope", amount=0.1),))
+    assert "segment 1, LH" in str(infeasible)
 
 
 def test_segment_buttons_and_roles(workbench):
@@ -206,7 +237,7 @@ def test_time_slider_poses_robot_and_reach(workbench):
     assert np.allclose(wb.view.reach_handle.position, torso)
     assert np.allclose(wb.view.marker_handles["T"].position, torso)
     wb.region_toggles["LH"].value = False
-    assert all(not h.visible for h in wb.view.region_handles["LH"])
+    assert all(not h.visible for h in wb.view.regions.handles("LH"))
     wb.region_toggles["LH"].value = True
 
 
@@ -272,7 +303,7 @@ def test_overwriting_a_packaged_sequence_needs_confirmation(workbench, tmp_path,
 def buttons(wb) -> list[tuple[str, object]]:
     """Every button of the workbench's panels, by attribute name."""
     found = []
-    for owner in (wb, wb.editor, wb.editor.files):
+    for owner in (wb, wb.dynamics, wb.editor, wb.editor.files):
         for name, value in vars(owner).items():
             if isinstance(value, viser.GuiButtonHandle):
                 found.append((f"{type(owner).__name__}.{name}", value))
@@ -292,7 +323,7 @@ def test_every_button_reports_its_errors_in_the_status(workbench, monkeypatch):
     line (Workbench buttons too: they have no `wb`)."""
     wb = workbench
     found = buttons(wb)
-    assert {"Workbench.json_button", "Workbench.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
+    assert {"Workbench.json_button", "Workbench.rerun_button", "DynamicsPanel.run_button", "Editor.add_button", "FilesPanel.save_button"} <= {n for n, _ in found}
     for label, button in found:
         owner, name = clicked_method(button)
         assert hasattr(getattr(type(owner), name), "__wrapped__"), f"{label} calls {name}, which is not guarded"
@@ -346,20 +377,20 @@ def test_a_failing_workbench_callback_reports_in_the_status_line(workbench, monk
 
 def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     wb = workbench
-    press(wb.run_button)
-    assert wb.run_button.disabled
+    press(wb.dynamics.run_button)
+    assert wb.dynamics.run_button.disabled
     started = time.perf_counter()
     wb.time_slider.value = 1.0          # the GUI keeps answering while the job runs
     assert time.perf_counter() - started < 0.25
-    state = wb.job.wait(60.0)
+    state = wb.dynamics.job.wait(60.0)
     assert state.status == "done", state.error
     assert state.history and state.history[-1][0] == 5
-    assert isinstance(state.result, DynamicPlan) and wb.dynamic is state.result
-    assert wb.source.value == "dynamic result" and len(wb.dynamic.q) == 11
-    assert "done" in wb.job_status.content
-    assert not wb.run_button.disabled
-    assert len(wb.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
-    assert np.max(wb.plots.torques.data[1]) == pytest.approx(0.2)
+    assert isinstance(state.result, DynamicPlan) and wb.dynamics.result is state.result
+    assert wb.source.value == "dynamic result" and len(wb.dynamics.result.q) == 11
+    assert "done" in wb.dynamics.job_status.content
+    assert not wb.dynamics.run_button.disabled
+    assert len(wb.dynamics.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
+    assert np.max(wb.dynamics.plots.torques.data[1]) == pytest.approx(0.2)
     wb.source.value = "kinematic guide"
 
 
@@ -406,18 +437,18 @@ def test_a_killed_worker_is_reported(workbench):
                                           ("dynamic_standin:dying_plan", "exited with code 3")])
 def test_crashed_dynamic_job_reports_and_server_survives(workbench, target, text):
     wb = workbench
-    wb.dynamic_target = target
+    wb.dynamics.target = target
     try:
-        press(wb.run_button)
-        state = wb.job.wait(60.0)
+        press(wb.dynamics.run_button)
+        state = wb.dynamics.job.wait(60.0)
         assert state.status == "failed" and text in state.error
-        assert "failed" in wb.job_status.content
-        assert not wb.run_button.disabled
+        assert "failed" in wb.dynamics.job_status.content
+        assert not wb.dynamics.run_button.disabled
         wb.editor.duration.value = 3.1          # the workbench still plans
         settle(wb)
         assert wb.session.result.ok
     finally:
-        wb.dynamic_target = "dynamic_standin:quick_plan"
+        wb.dynamics.target = "dynamic_standin:quick_plan"
         wb.editor.duration.value = 3.0
         settle(wb)
 
@@ -445,7 +476,7 @@ def test_friction_margin_uses_the_touched_surface_normal():
     jamb = ContactSpan("LH", 0.5, 2.0, "jamb", (0.0, 0.3, 1.0), (0.0, 1.0, 0.0), 0.5)
     forces = {"LH": np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]])}
     labels, (t, normal, margin) = force_series(np.array([0.0, 1.0, 2.0]), forces, [jamb])
-    assert labels == ["LH normal (N)", "LH friction margin (N)"]
+    assert labels == ["LH normal", "LH margin"]
     assert normal.tolist() == pytest.approx([0.0, 10.0, 0.0])
     assert margin.tolist() == pytest.approx([0.0, 5.0, -10.0])
 
