@@ -79,6 +79,16 @@ def machine_reference_ms(robot, repeats: int = 5) -> float:
     return 1e3 * float(np.median(times))
 
 
+def patch_row(verification, robot) -> tuple[str, bool, str]:
+    """The hand patches' bar: on the surface and facing it; failed for a robot without patches (its
+    hands touch at a frame held off the surface)."""
+    if not robot.hand_patches:
+        return ("patch on surface, facing", False, "no contact patches in the profile")
+    height, angle = verification.check("patch_on_surface"), verification.check("palm_facing")
+    return ("patch on surface, facing", height.passed and angle.passed,
+            f"{1000 * height.value:.1f} mm, {math.degrees(angle.value):.1f} deg")
+
+
 def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, workdir: Path) -> dict:
     robot = load_robot(name, search_path=robot_path)
     options = DynamicOptions.for_robot(robot, overrides)
@@ -101,8 +111,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
         ("clearance >= 1 cm", check("clearance").passed, f"min distance {100 * check('clearance').value:.2f} cm ({check('clearance').detail.split(', ')[-1]})"),
         ("visual hulls <= 5 mm in", check("visual_depth").passed, f"max depth {1000 * check('visual_depth').value:.1f} mm ({check('visual_depth').detail.split(', ')[-1]})"),
         ("holding hands <= 1 cm off", check("hand_gap").passed, f"max gap {1000 * check('hand_gap').value:.1f} mm ({check('hand_gap').detail.split(', ')[-1]})"),
-        ("patch on surface, facing", check("patch_on_surface").passed and check("palm_facing").passed,
-         f"{1000 * check('patch_on_surface').value:.1f} mm, {math.degrees(check('palm_facing').value):.1f} deg"),
+        patch_row(verification, robot),
         ("hand force >= 5 N", check("hand_normal_force").passed, f"least {check('hand_normal_force').value:.1f} N"),
         ("ends past sill", check("ends_past_obstacles").passed, ""),
         ("ends on both feet", check("ends_on_both_feet").passed, ""),
