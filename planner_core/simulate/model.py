@@ -219,7 +219,7 @@ def build_model(robot, scene, armature: np.ndarray, mu, default_mu: float, times
     order) and `mu(surface name)` as the plan's dynamics used; `default_mu` for obstacles without a
     named surface."""
     model = robot.model
-    shapes = simulation_shapes(model, robot.collision_model, robot.visual_model)
+    shapes = simulation_shapes(model, robot.collision_model)
     root = ET.Element("mujoco", model=f"{robot.name}_{scene.name}")
     ET.SubElement(root, "compiler", angle="radian", meshdir=ASSET_DIR, inertiafromgeom="false", autolimits="true")
     option = ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator="implicitfast", cone="elliptic",

@@ -1,11 +1,10 @@
 """The robot's collision shapes for the physics engine, from the Robot's geometry models.
 
-Every link keeps the collision geometry of the robot's collision model (`Robot.collision_model`), so
-that geometry added there (a profile's own collision shapes) flows into the simulation unchanged.
-A link whose collision geometry is missing or only a token (point-contact spheres smaller than
-TOKEN_SPHERE_RADIUS: G1's feet are four 5 mm spheres) takes the convex hulls of its visual meshes
-instead (`collision_from_visual`). Today that is G1's hands, feet, pelvis and waist links, and every
-Valkyrie link but the feet; ergoCub has collision geometry on every link.
+Every link keeps the geometry of the robot's completed collision model (`Robot.collision_model`,
+with the convex hulls of its visual meshes where the URDF's collision geometry is missing or a token:
+planner_core.robot.collision_geometry), the one geometry the planner, its checks and the simulation
+share. Token spheres (smaller than TOKEN_SPHERE_RADIUS: G1's feet have four 5 mm spheres at the sole
+corners) are left out where the link has other geometry.
 
 Shapes are expressed in the frame of the Pinocchio joint that carries them (`joint`), metres.
 """
@@ -61,20 +60,8 @@ def convex_hull(points: np.ndarray, max_vertices: int = MAX_HULL_VERTICES) -> tr
     return trimesh.Trimesh(vertices=vertices[chosen]).convex_hull
 
 
-def collision_from_visual(item: pin.GeometryObject, max_vertices: int = MAX_HULL_VERTICES) -> trimesh.Trimesh:
-    """The convex hull of one visual geometry object, in its own frame (scaled, m)."""
-    if isinstance(item.geometry, coal.Box):
-        half = np.asarray(item.geometry.halfSide)
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-        return trimesh.Trimesh(vertices=corners).convex_hull
-    if not item.meshPath or not os.path.isfile(item.meshPath):
-        raise SpecError(item.name, "meshPath", f"visual mesh not found: {item.meshPath!r}")
-    mesh = trimesh.load(item.meshPath, force="mesh", skip_materials=True)   # positions only: no texture decoding
-    return convex_hull(np.asarray(mesh.vertices) * np.asarray(item.meshScale), max_vertices)
-
-
-def _is_token(items: list[pin.GeometryObject]) -> bool:
-    return all(isinstance(i.geometry, coal.Sphere) and i.geometry.radius < TOKEN_SPHERE_RADIUS for i in items)
+def _is_token(item: pin.GeometryObject) -> bool:
+    return isinstance(item.geometry, coal.Sphere) and item.geometry.radius < TOKEN_SPHERE_RADIUS
 
 
 def _primitive(item: pin.GeometryObject, link: str) -> SimShape | None:
@@ -101,6 +88,8 @@ def _collision_shape(item: pin.GeometryObject, link: str) -> SimShape:
     primitive = _primitive(item, link)
     if primitive is not None:
         return primitive
+    if isinstance(item.geometry, coal.ConvexBase):
+        return _mesh_shape(item, link, convex_hull(np.asarray(item.geometry.points(), dtype=float)), "collision")
     if hasattr(item.geometry, "vertices") and callable(item.geometry.vertices):
         return _mesh_shape(item, link, convex_hull(np.asarray(item.geometry.vertices(), dtype=float)), "collision")
     if item.meshPath and os.path.isfile(item.meshPath):
@@ -109,17 +98,13 @@ def _collision_shape(item: pin.GeometryObject, link: str) -> SimShape:
     raise SpecError(item.name, "geometry", f"unsupported collision shape {type(item.geometry).__name__}")
 
 
-def simulation_shapes(model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel) -> tuple[SimShape, ...]:
+def simulation_shapes(model: pin.Model, collision: pin.GeometryModel) -> tuple[SimShape, ...]:
     """Every link's collision shapes (see the module docstring), in geometry-model order."""
     by_link: dict[str, list] = {}
     for item in collision.geometryObjects:
         by_link.setdefault(model.frames[item.parentFrame].name, []).append(item)
     shapes = []
     for link, items in by_link.items():
-        if not _is_token(items):
-            shapes += [_collision_shape(item, link) for item in items]
-    for item in visual.geometryObjects:
-        link = model.frames[item.parentFrame].name
-        if link not in by_link or _is_token(by_link[link]):
-            shapes.append(_mesh_shape(item, link, collision_from_visual(item), "visual hull"))
+        solid = [item for item in items if not _is_token(item)]
+        shapes += [_collision_shape(item, link) for item in (solid or items)]
     return tuple(shapes)
