@@ -11,7 +11,9 @@ and writes N mutated copies (`--count`, 2,000 by default; deterministic for a `-
 
 An environment or sequence that loads is planned (`plan_kinematic`) and checked (`verify_kinematic`);
 a robot profile that loads gets its dynamic-stage defaults (`DynamicOptions.for_robot`). Each input
-runs in a worker process with a 30 s limit. Printed: outcomes per file kind, tracebacks, hangs,
+runs in a worker process (bench/fuzz_pool.py) that times it itself: a hang is an input that took more
+than 30 CPU seconds, or no answer within 300 wall seconds (the worker is killed); more than 30 wall
+seconds but fewer CPU seconds is listed as slow under load, not as a hang. Printed: outcomes per file kind, tracebacks, hangs,
 crashes, wrongly accepted listed inputs, plans returned that fail a check, and the share of
 SpecErrors raised for the mutated file that name the mutated field (exactly, or a field inside it).
 
@@ -24,7 +26,6 @@ import argparse
 import copy
 import json
 import math
-import multiprocessing as mp
 import random
 import sys
 import tempfile
@@ -35,12 +36,15 @@ from pathlib import Path
 
 import tomlkit
 
+from bench.fuzz_pool import serve, run_pool
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE = {"env": ROOT / "environments/knee_knocker.toml",
         "seq": ROOT / "environments/sequences/g1_knee_knocker.seq.toml",
         "robot": ROOT / "robots/g1.toml"}
 NAMES = {"env": "scene.toml", "seq": "case.seq.toml", "robot": "robot.toml"}
-TIMEOUT_S = 30.0
+TIMEOUT_S = 30.0      # CPU seconds one input may take
+KILL_AFTER_S = 300.0  # wall seconds after which a worker is killed (a hang on any machine load)
 HOSTILE = [math.nan, math.inf, -math.inf, 1e300, -1e300, 5e-324, 0, -1, 2 ** 63, -2 ** 63, 1e9, 1e-9, 0.0, -0.5,
            1_000_000, "", "x" * 100_000, "auto", [], {}, True, [1e300] * 3, [0, 0], [[[[1]]]], {"a": 1},
            "/dev/zero", "/tmp/", "../../../etc/passwd", "root_joint"]
@@ -273,83 +277,30 @@ def parse_g1_once() -> None:
     profile.load_model = load_model
 
 
-def worker(connection) -> None:
+def setup() -> dict:
+    """A worker's state: G1 and the knee-knocker scene loaded once, the stages imported."""
+    import planner_core.kinematic  # noqa: F401 - imported before the first input is timed
+    import planner_core.verify  # noqa: F401
     from planner_core.robot import load_robot
     from planner_core.scene import load_scene
 
     parse_g1_once()
-
-    cache = {"robot": load_robot("g1"), "scene": load_scene("knee_knocker")}
-    connection.send("ready")
-    with tempfile.TemporaryDirectory() as folder:
-        while (item := connection.recv()) is not None:
-            started = time.perf_counter()
-            outcome = run_case(item, Path(folder), cache)
-            outcome["seconds"] = time.perf_counter() - started
-            connection.send(outcome)
+    folder = tempfile.mkdtemp(prefix="fuzz-")
+    return {"robot": load_robot("g1"), "scene": load_scene("knee_knocker"), "folder": Path(folder)}
 
 
-# ------------------------------------------------------------------ the pool (parent side)
-class Slot:
-    def __init__(self, context):
-        self.connection, child = context.Pipe()
-        self.process = context.Process(target=worker, args=(child,), daemon=True)
-        self.process.start()
-        self.item, self.started = None, 0.0
-        self.ready = False
-
-    def give(self, index: int) -> None:
-        """Send input `index`; the clock starts once the worker has imported the planner."""
-        if not self.ready:
-            if self.connection.recv() != "ready":
-                raise RuntimeError("worker did not start")
-            self.ready = True
-        self.item, self.started = index, time.perf_counter()
-        self.connection.send(CASES[self.item])
+def worker(connection) -> None:
+    serve(connection, setup, lambda item, cache: run_case(item, cache["folder"], cache))
 
 
-def run_all(workers: int, budget_s: float) -> list[dict | None]:
-    """Every input's outcome (None for those not started within `budget_s` seconds)."""
-    context = mp.get_context("spawn")
-    deadline = time.perf_counter() + budget_s
-    slots = [Slot(context) for _ in range(workers)]
-    results: list[dict | None] = [None] * len(CASES)
-    queue = list(range(len(CASES)))[::-1]
-    for slot in slots:
-        slot.give(queue.pop())
-    done, started = 0, workers
-    while done < started:
-        for k, slot in enumerate(slots):
-            if slot.item is None:
-                continue
-            outcome = None
-            if slot.connection.poll(0.05):
-                try:
-                    outcome = slot.connection.recv()
-                except EOFError:
-                    outcome = {"result": "crash", "error": f"exit code {slot.process.exitcode}"}
-            elif not slot.process.is_alive():
-                outcome = {"result": "crash", "error": f"exit code {slot.process.exitcode}"}
-            elif time.perf_counter() - slot.started > TIMEOUT_S:
-                outcome = {"result": "hang", "seconds": time.perf_counter() - slot.started}
-            if outcome is None:
-                continue
-            if outcome.get("seconds", 0.0) > TIMEOUT_S and outcome["result"] != "hang":
-                outcome = dict(outcome, result="hang")
-            results[slot.item] = outcome
-            done += 1
-            if outcome["result"] in ("crash", "hang"):
-                slot.process.kill()
-                slots[k] = slot = Slot(context)
-            slot.item = None
-            if queue and time.perf_counter() < deadline:
-                slot.give(queue.pop())
-                started += 1
-            if done % 100 == 0:
-                print(f"  {done}/{len(CASES)}", file=sys.stderr, flush=True)
-    for slot in slots:
-        slot.connection.send(None)
-    return results
+def classify(outcome: dict | None) -> dict | None:
+    """A hang is an input whose own CPU time passed `TIMEOUT_S`, or one killed after `KILL_AFTER_S`
+    wall seconds; past `TIMEOUT_S` of wall time but not of CPU time is "slow" (a loaded machine)."""
+    if outcome is None or outcome["result"] in ("hang", "crash"):
+        return outcome
+    if outcome["cpu_s"] > TIMEOUT_S:
+        return dict(outcome, result="hang", finished_as=outcome["result"])
+    return dict(outcome, slow=outcome["seconds"] > TIMEOUT_S)
 
 
 def names_field(item: dict, outcome: dict) -> bool:
@@ -376,7 +327,10 @@ def summary(outcomes: list[dict | None]) -> dict:
         "spec_errors_for_the_mutated_file": len(own), "naming_the_mutated_field": sum(exact),
         "share_naming_the_field": sum(exact) / max(len(own), 1),
         "not_naming": [(item["name"], item["field"], o.get("field")) for (item, o), ok in zip(own, exact) if not ok][:40],
+        "slow_under_load": [(c["kind"], c["name"], round(o["seconds"], 1), round(o["cpu_s"], 1))
+                            for c, o in zip(cases, results) if o.get("slow")],
         "slowest_s": max((o.get("seconds", 0.0) for o in results), default=0.0),
+        "slowest_cpu_s": max((o.get("cpu_s", 0.0) for o in results), default=0.0),
     }
 
 
@@ -391,13 +345,13 @@ def main() -> int:
     args = parser.parse_args()
     CASES = all_cases(args.count, args.seed)
     started = time.perf_counter()
-    results = run_all(args.workers, args.budget_s)
+    results = [classify(o) for o in run_pool(CASES, worker, args.workers, KILL_AFTER_S, args.budget_s)]
     report = summary(results)
     report["wall_s"] = time.perf_counter() - started
     for key in ("inputs", "listed_inputs", "per_kind", "spec_errors_for_the_mutated_file", "naming_the_mutated_field", "share_naming_the_field",
-                "slowest_s", "wall_s"):
+                "slowest_s", "slowest_cpu_s", "wall_s"):
         print(f"{key}: {report[key]}")
-    for key in ("tracebacks", "hangs", "crashes", "wrongly_accepted_listed", "wrong_plans", "not_naming"):
+    for key in ("tracebacks", "hangs", "crashes", "wrongly_accepted_listed", "wrong_plans", "not_naming", "slow_under_load"):
         print(f"{key}: {len(report[key])}")
         for entry in report[key][:40]:
             print("   ", entry)
