@@ -12,6 +12,7 @@ import collections
 import html
 import itertools
 import json
+import textwrap
 from pathlib import Path
 
 from ..errors import SpecError
@@ -20,15 +21,18 @@ from .results import GUARD, read_results
 MAP = "feasibility.png"
 TABLE = "results.html"
 FEASIBLE_COLOUR = "#2ca02c"
+LEGEND_POINTS = 8
 #: Colours of the failure outcomes, in order of first appearance (no green among them).
 FAILURE_COLOURS = ("#d62728", "#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
 
 
 def outcome(row: dict, stages: list[str]) -> str:
+    """"feasible", or the first stage that is not with its reason's first clause (up to a ";": the
+    rest, such as where the narrowest point is, differs between points and stays in the table)."""
     for stage in stages:
         status = row[f"{stage}.status"]
         if status != "feasible":
-            return f"{stage}: {row[f'{stage}.reason'] or status}"
+            return f"{stage}: {(row[f'{stage}.reason'] or status).split(';')[0].strip()}"
     return "feasible"
 
 
@@ -63,6 +67,17 @@ def axis(values: list) -> tuple[list[float], list[str] | None]:
 
 
 def write_map(path: Path, parameters: list[str], rows: list[dict], outcomes: list[str], colours: dict) -> Path:
+    import matplotlib.pyplot as plt
+
+    figure = map_figure(parameters, rows, outcomes, colours)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def map_figure(parameters: list[str], rows: list[dict], outcomes: list[str], colours: dict):
+    """The map: a panel per pair of parameters, and below them a legend of every outcome, each label
+    wrapped to the figure's width (constrained layout makes room for it: nothing is clipped)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -71,17 +86,17 @@ def write_map(path: Path, parameters: list[str], rows: list[dict], outcomes: lis
     pairs = list(itertools.combinations(parameters, 2)) or [(parameters[0], None)]
     columns = min(len(pairs), 3)
     lines = (len(pairs) + columns - 1) // columns
-    figure, panels = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.2 * lines + 1.0), squeeze=False)
+    figure, panels = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.2 * lines + 1.0), squeeze=False,
+                                  layout="constrained")
     for panel, (x_name, y_name) in zip(panels.flat, pairs):
         draw_pair(panel, x_name, y_name, rows, outcomes, colours)
     for panel in list(panels.flat)[len(pairs):]:
         panel.set_visible(False)
-    handles = [plt.Line2D([], [], marker="s", linestyle="", markersize=10, color=c, label=name) for name, c in colours.items()]
-    figure.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
-    figure.tight_layout(rect=(0, min(0.5, 0.045 * len(handles) / lines), 1, 1))
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    width = int(5.2 * columns * 72 / (0.62 * LEGEND_POINTS)) - 8   # characters on a line (a glyph ≈ 0.62 em)
+    handles = [plt.Line2D([], [], marker="s", linestyle="", markersize=10, color=c,
+                          label=textwrap.fill(name, width, break_long_words=True)) for name, c in colours.items()]
+    figure.legend(handles=handles, loc="outside lower center", ncol=1, fontsize=LEGEND_POINTS, frameon=False)
+    return figure
 
 
 def draw_pair(panel, x_name: str, y_name: str | None, rows: list[dict], outcomes: list[str], colours: dict) -> None:
