@@ -30,8 +30,8 @@ _TYPES = {"float": pa.float64(), "int": pa.int64(), "str": pa.string()}
 
 
 def row_schema(spec: SweepSpec) -> pa.Schema:
-    """Columns: point, index, one per parameter, then per stage status, reason, detail, seconds and
-    its figures (`<stage>.<figure>`), then plan (file, relative) and worker (host:pid)."""
+    """Columns: point, index, one per parameter, then per stage status, reason, detail, seconds (wall),
+    cpu_seconds (the worker's CPU time) and its figures (`<stage>.<figure>`), then plan (file, relative) and worker (host:pid)."""
     columns = [pa.field("point", pa.string()), pa.field("index", pa.int64())]
     for parameter in spec.parameters:
         samples = parameter.values if parameter.values is not None else parameter.uniform
@@ -39,15 +39,15 @@ def row_schema(spec: SweepSpec) -> pa.Schema:
         columns.append(pa.field(parameter.name, pa.float64() if numeric else pa.string()))
     for name in spec.stages:
         columns += [pa.field(f"{name}.{key}", pa.string()) for key in ("status", "reason", "detail")]
-        columns.append(pa.field(f"{name}.seconds", pa.float64()))
+        columns += [pa.field(f"{name}.seconds", pa.float64()), pa.field(f"{name}.cpu_seconds", pa.float64())]
         columns += [pa.field(f"{name}.{c.name}", _TYPES[c.kind]) for c in STAGES[name].figures]
     columns += [pa.field("plan", pa.string()), pa.field("worker", pa.string())]
     return pa.schema(columns)
 
 
 def timing_columns(spec: SweepSpec) -> tuple[str, ...]:
-    """Columns that differ between two runs of the same point: wall times and the worker."""
-    names = [f"{s}.seconds" for s in spec.stages]
+    """Columns that differ between two runs of the same point: wall and CPU times and the worker."""
+    names = [f"{s}.{t}" for s in spec.stages for t in ("seconds", "cpu_seconds")]
     names += [f"{s}.{c.name}" for s in spec.stages for c in STAGES[s].figures if c.timing]
     return (*names, "worker")
 

@@ -15,11 +15,12 @@ from __future__ import annotations
 import collections
 import logging
 import os
+import tomllib
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping
+from typing import Any, Mapping
 
 from ..errors import SpecError
 from ..files import atomic_write_text
@@ -72,13 +73,14 @@ def ray_session(address: str | None, cpus: int):
         if address:
             ray.init(address=address, **options)
         else:
-            # the workers import the same planner_core as this process (not another installed copy)
-            source = str(Path(__file__).resolve().parents[2])
-            path = os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH", "")) if p)
-            # no memory monitor: on a shared machine it kills our workers for others' memory; the
+            # the workers import the same planner_core as this process (not another installed copy):
+            # Ray's processes inherit PYTHONPATH from this one (a runtime_env would do it too, but
+            # through Ray's runtime-env agent, which made every worker start 2-3× slower here).
+            # No memory monitor: on a shared machine it kills our workers for others' memory; the
             # kernel's OOM killer still decides, and a killed worker's point is re-run (schedule)
-            ray.init(num_cpus=cpus, runtime_env={"env_vars": {"PYTHONPATH": path}},
-                     _system_config={"memory_monitor_refresh_ms": 0}, **options)
+            source = str(Path(__file__).resolve().parents[2])
+            with environment(PYTHONPATH=os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH", "")) if p)):
+                ray.init(num_cpus=cpus, _system_config={"memory_monitor_refresh_ms": 0}, **options)
     except ConnectionError as error:
         raise SpecError("--address", "--address", f"cannot join the Ray cluster at {address!r}: {error}") from None
     try:
@@ -87,36 +89,83 @@ def ray_session(address: str | None, cpus: int):
         ray.shutdown()
 
 
+@contextmanager
+def environment(**variables: str):
+    """`variables` set in os.environ for the block (for the processes started in it), then restored."""
+    before = {name: os.environ.get(name) for name in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def run_sweep(spec: SweepSpec, out: str | Path, workers: int | None = None, threads: int | None = None,
               address: str | None = None, robot_path: str | None = None, progress: bool = True) -> SweepRun:
     out = Path(out).resolve()
     environments: dict = {}
     inputs = [build_inputs(spec, point, out, environments) for point in design_points(spec)]
     with claim(out, spec):
-        for item in inputs:
-            write_inputs(item)
         store = ResultStore(out, row_schema(spec))
         done = store.finished()
         todo = [item for item in inputs if item.point.id not in done]
         workers, threads = sizing(os.cpu_count() or 1, workers, threads) if not address else (workers or 0, threads or 1)
-        if todo:
+        if not todo:
+            write_all(inputs)
+        else:
             with ray_session(address, workers * threads) as ray:
                 if address and not workers:
                     workers = max(1, int(ray.cluster_resources().get("CPU", 1)) // threads)
-                schedule(ray, todo, spec.stages, store, out, min(workers, len(todo)), threads, robot_path,
-                         total=len(inputs), progress=progress)
+                pool = WorkerPool(ray, tuple(spec.stages), robot_path, threads, robots_of(todo))
+                pool.start(min(workers, len(todo)))
+                write_all(inputs)   # while the workers start and load their robots
+                schedule(ray, pool, todo, store, out, total=len(inputs), progress=progress)
         rows = store.read()
     last = f"{spec.stages[-1]}.status"
     counts = collections.Counter(rows.column(last).to_pylist())
     return SweepRun(out, len(inputs), len(done), len(todo), workers, threads, MappingProxyType(dict(counts)))
 
 
-def schedule(ray, todo: list[PointInputs], stages, store: ResultStore, out: Path, workers: int, threads: int,
-             robot_path, total: int, progress: bool) -> None:
-    """Keep every worker busy with one point at a time; store each batch of finished rows at once."""
+def write_all(inputs: list[PointInputs]) -> None:
+    for item in inputs:
+        write_inputs(item)
+
+
+def robots_of(inputs: list[PointInputs]) -> tuple[str, ...]:
+    """The robot references of the points' sequences, in order of first use."""
+    return tuple(dict.fromkeys(str(tomllib.loads(item.sequence_toml)["robot"]) for item in inputs))
+
+
+@dataclass
+class WorkerPool:
+    """PointWorker actors (each with `threads` CPUs) that load `robots` as they start."""
+
+    ray: Any
+    stages: tuple[str, ...]
+    robot_path: str | None
+    threads: int
+    robots: tuple[str, ...]
+    idle: list = field(default_factory=list)
+
+    def new(self):
+        actor = self.ray.remote(num_cpus=self.threads, max_restarts=0)(PointWorker)
+        return actor.remote(self.stages, self.robot_path, self.threads, self.robots)
+
+    def start(self, workers: int) -> None:
+        self.idle = [self.new() for _ in range(workers)]
+
+
+def schedule(ray, pool: WorkerPool, todo: list[PointInputs], store: ResultStore, out: Path, total: int,
+             progress: bool) -> None:
+    """Keep every worker busy with one point at a time; store each batch of finished rows at once,
+    after the workers that finished them have their next points (a worker never waits for a write)."""
     from tqdm import tqdm
 
-    actor = ray.remote(num_cpus=threads, max_restarts=0)(PointWorker)
+    stages = pool.stages
     queue = collections.deque(todo)
     attempts: collections.Counter = collections.Counter()
     running = {}
@@ -126,31 +175,33 @@ def schedule(ray, todo: list[PointInputs], stages, store: ResultStore, out: Path
             item = queue.popleft()
             running[worker.run.remote(item)] = (worker, item)
 
-    for _ in range(workers):
-        submit(actor.remote(tuple(stages), robot_path, threads))
+    for worker in pool.idle:
+        submit(worker)
     with tqdm(total=total, initial=total - len(todo), unit="point", disable=not progress, smoothing=0.1) as bar:
         while running:
             ready, pending = ray.wait(list(running), num_returns=1)
             if pending:
                 ready += ray.wait(pending, num_returns=len(pending), timeout=0)[0]
-            rows = []
+            rows, finished = [], []
             for ref in ready:
                 worker, item = running.pop(ref)
                 try:
                     result = ray.get(ref)
                 except (ray.exceptions.RayActorError, ray.exceptions.OutOfMemoryError, ray.exceptions.WorkerCrashedError) as error:
                     attempts[item.point.id] += 1
-                    worker = actor.remote(tuple(stages), robot_path, threads)
+                    worker = pool.new()
                     if attempts[item.point.id] < ATTEMPTS:
                         queue.appendleft(item)
                         submit(worker)
                         continue
                     result = died(item, stages, error)
+                submit(worker)
+                finished.append((item, result))
+            for item, result in finished:
                 if result.plan_json is not None:
                     (out / "plans").mkdir(exist_ok=True)
                     atomic_write_text(out / plan_file(item.point.id), result.plan_json)
                 rows.append(result.row)
-                submit(worker)
             store.append(rows)
             bar.update(len(rows))
 

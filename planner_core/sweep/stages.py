@@ -61,7 +61,8 @@ class StageOutcome:
     detail: str = ""
     figures: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     product: Any = None       # the plan, for the stages after it and the plan file
-    seconds: float = 0.0
+    seconds: float = 0.0      # wall time of the stage in its worker
+    cpu_seconds: float = 0.0  # CPU time of the worker process meanwhile (all its threads)
 
 
 @dataclass(frozen=True)
@@ -162,9 +163,9 @@ def strip_numbers(text: str) -> str:
 
 
 def run_stage(stage: Stage, context: Context, products: Mapping) -> StageOutcome:
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     try:
         outcome = stage.run(context, products)
     except Exception as error:   # a point that raises is a result (recorded with its error), not the end of the sweep
         outcome = failure(error)
-    return replace(outcome, seconds=time.perf_counter() - started)
+    return replace(outcome, seconds=time.perf_counter() - started, cpu_seconds=time.process_time() - cpu)

@@ -33,11 +33,18 @@ class PointResult:
 class PointWorker:
     """Runs `stages` on points; `threads` is what the dynamic solve may use (workers × threads ≤ cores)."""
 
-    def __init__(self, stages: tuple[str, ...], robot_path: str | None, threads: int):
+    def __init__(self, stages: tuple[str, ...], robot_path: str | None, threads: int, preload: tuple[str, ...] = ()):
+        """`preload`: robot references loaded now, as the worker starts, rather than at its first
+        point (a robot that does not load is left to that point's row)."""
         self.stages = tuple(stages)
         self.robot_path = robot_path
         self.threads = int(threads)
         self._robots: dict[str, tuple[Any, dict]] = {}
+        for reference in preload:
+            try:
+                self.robot(reference)
+            except Exception:   # noqa: BLE001 - recorded in the row of every point that uses it
+                pass
 
     def pid(self) -> int:
         return os.getpid()
@@ -95,7 +102,8 @@ def point_row(point: Point, outcomes: dict[str, StageOutcome], has_plan: bool, w
     row = {"point": point.id, "index": point.index, **dict(point.values)}
     for stage, outcome in outcomes.items():
         row.update({f"{stage}.status": outcome.status, f"{stage}.reason": outcome.reason,
-                    f"{stage}.detail": outcome.detail, f"{stage}.seconds": outcome.seconds})
+                    f"{stage}.detail": outcome.detail, f"{stage}.seconds": outcome.seconds,
+                    f"{stage}.cpu_seconds": outcome.cpu_seconds})
         row.update({f"{stage}.{name}": value for name, value in outcome.figures.items()})
     row["plan"] = plan_file(point.id) if has_plan else ""
     row["worker"] = worker
