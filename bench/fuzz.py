@@ -9,8 +9,9 @@ and writes N mutated copies (`--count`, 2,000 by default; deterministic for a `-
   an unknown sibling;
 - text mutations: flipped, inserted or cut bytes, Latin-1, binary, 3,000-deep tables, 2 MB files.
 
-An environment or sequence that loads is planned (`plan_kinematic`) and checked (`verify_kinematic`);
-a robot profile that loads gets its dynamic-stage defaults (`DynamicOptions.for_robot`). Each input
+An environment, sequence or robot profile that loads is planned (`plan_kinematic`; a profile plans G1's
+crossing in its place, after its dynamic-stage defaults, `DynamicOptions.for_robot`) and checked
+(`verify_kinematic`, with the reach polytopes the profile gives). Each input
 runs in a worker process (bench/fuzz_pool.py) that times it itself: a hang is an input that took more
 than 30 CPU seconds, or no answer within 300 wall seconds (the worker is killed); more than 30 wall
 seconds but fewer CPU seconds is listed as slow under load, not as a hang. Printed: outcomes per file kind, tracebacks, hangs,
@@ -192,11 +193,12 @@ def text_case(rng: random.Random, kind: str) -> dict:
     return case(kind, ("flip", "insert", "cut")[operator], data.decode("latin-1"), encoding="latin-1")
 
 
-def all_cases(count: int, seed: int) -> list[dict]:
+def all_cases(count: int, seed: int, kinds=("env", "env", "seq", "seq", "robot")) -> list[dict]:
+    """The listed cases, then mutations of files of `kinds` (drawn uniformly from the tuple) up to `count`."""
     rng = random.Random(seed)
     cases = listed_cases()
     while len(cases) < count:
-        kind = rng.choice(("env", "env", "seq", "seq", "robot"))
+        kind = rng.choice(kinds)
         cases.append(structured_case(rng, kind) if rng.random() < 0.8 else text_case(rng, kind))
     return cases
 
@@ -219,12 +221,14 @@ def run_case(item: dict, folder: Path, cache: dict) -> dict:
     path.write_bytes(item["text"].encode(item["encoding"]))
     outcome = {"where": str(path)}
     try:
-        if item["kind"] == "robot":
-            DynamicOptions.for_robot(load_robot(path))
-            outcome["result"] = "accepted"
-            return outcome
         scene, robot = cache["scene"], cache["robot"]
-        if item["kind"] == "env":
+        if item["kind"] == "robot":   # G1's crossing planned with the mutated profile
+            robot = load_robot(path)
+            DynamicOptions.for_robot(robot)
+            sequence_path = folder / "robot.seq.toml"
+            sequence_path.write_text(toml_text(dict(BASE_TABLES["seq"], robot=str(path))))
+            sequence = load_sequence(sequence_path, scene, robot)
+        elif item["kind"] == "env":
             scene = load_scene(path)
             table = dict(BASE_TABLES["seq"], environment=str(path))
             sequence_path = folder / "base.seq.toml"
@@ -241,7 +245,7 @@ def run_case(item: dict, folder: Path, cache: dict) -> dict:
                 inputs = read_inputs(path)
                 scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
         plan = plan_kinematic(scene, robot, sequence)
-        report = verify_kinematic(plan, scene, robot, reach_polytopes(robot))
+        report = verify_kinematic(plan, scene, robot, cache["reach"] if robot is cache["robot"] else reach_polytopes(robot))
         outcome["result"] = "accepted" if report.passed else "wrong plan"
         outcome["failed"] = len(report.failed)
     except SpecError as error:
@@ -286,7 +290,10 @@ def setup() -> dict:
 
     parse_g1_once()
     folder = tempfile.mkdtemp(prefix="fuzz-")
-    return {"robot": load_robot("g1"), "scene": load_scene("knee_knocker"), "folder": Path(folder)}
+    from planner_core.reach import reach_polytopes
+
+    robot = load_robot("g1")
+    return {"robot": robot, "reach": reach_polytopes(robot), "scene": load_scene("knee_knocker"), "folder": Path(folder)}
 
 
 def worker(connection) -> None:
@@ -341,9 +348,11 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--kinds", nargs="+", choices=("env", "seq", "robot"), default=None,
+                        help="mutate only these files (default: environments and sequences twice as often as robots)")
     parser.add_argument("--budget-s", type=float, default=math.inf, help="start no input after this many seconds")
     args = parser.parse_args()
-    CASES = all_cases(args.count, args.seed)
+    CASES = all_cases(args.count, args.seed, *([tuple(args.kinds)] if args.kinds else []))
     started = time.perf_counter()
     results = [classify(o) for o in run_pool(CASES, worker, args.workers, KILL_AFTER_S, args.budget_s)]
     report = summary(results)
