@@ -11,6 +11,18 @@ the median ratio 2 workers / 1, whether every run's rows are identical (wall tim
 aside), the load average, the per-point plan time inside the workers against a cold `mcplan plan`
 of one point in a fresh process, and writes the map of the last run (`mcplan sweep-report`).
 
+On a shared machine the wall ratio measures the other users as much as the sweep, so every run
+also prints where its time went, from CPU clocks: `point_cpu_s` (the points' CPU seconds in the
+workers, summed; equal for 1 and 2 workers when nothing oversubscribes the cores), `cpu_share`
+(points' CPU / points' wall in the workers: the share of a core a worker got while planning),
+`driver_cpu_s` (this process over the run: building and writing the points' files, storing rows,
+Ray's client), `outside_points_s` (run wall − points' wall per worker: start-up, waits, the tail) and
+`start_cpu_s` (a fresh worker's imports and G1 with its reach polytopes, measured once),
+`ray_daemons_cpu_s` (raylet and gcs_server over the run). From the 2-worker run (one thread per
+worker; the 1-worker run's OpenBLAS has two threads, which add 20 % CPU per point for an unknown
+share of wall time), `quiet_ratio` is the ratio the same CPU work gives on two idle cores, counting
+driver, daemons and start-up as serial (an upper bound on them): (serial + points) / (serial + points / 2 + one mean point for the tail).
+
 Dynamic: environments/sweeps/g1_knee_knocker_dynamic.sweep.toml (6 points) on 2 workers × 1 thread,
 then each point planned alone here (plan_kinematic, plan_dynamic with the point's options at the
 default threads, verify_dynamic): statuses and iteration counts side by side.
@@ -46,28 +58,71 @@ def cold_plan_seconds(sequence: Path) -> float:
     return time.perf_counter() - started
 
 
+def worker_start_cpu_s() -> float:
+    """CPU seconds of what a fresh sweep worker does before its first point: imports, G1, reach polytopes."""
+    code = ("import time; from planner_core.sweep.worker import PointWorker; "
+            "PointWorker(('kinematic',), None, 1, ('g1',)); print(time.process_time())")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    return float(done.stdout.split()[-1])
+
+
+def ray_cpu_s() -> float:
+    """CPU seconds so far of the Ray daemons this process started (raylet, gcs_server)."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            name, rest = stat.read_text().rsplit(")", 1)
+        except OSError:
+            continue
+        fields = rest.split()
+        if name.split("(", 1)[1] in ("raylet", "gcs_server") and int(fields[1]) == os.getpid():
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def accounting(folder: Path, workers: int, wall: float, driver_cpu: float, ray_cpu: float, start_cpu: float) -> dict:
+    """Where a run's time went (see the module's docstring)."""
+    table = read_results(folder).to_pylist()
+    cpu = sum(row["kinematic.cpu_seconds"] for row in table)
+    busy = sum(row["kinematic.seconds"] for row in table)
+    return {"point_cpu_s": round(cpu, 1), "point_wall_s": round(busy, 1), "cpu_share": round(cpu / busy, 2),
+            "driver_cpu_s": round(driver_cpu, 1), "ray_daemons_cpu_s": round(ray_cpu, 1),
+            "outside_points_s": round(wall - busy / workers, 1), "start_cpu_s": round(start_cpu, 2),
+            "serial_cpu_s": round(driver_cpu + ray_cpu + start_cpu, 1), "points_n": len(table)}
+
+
+def quiet_ratio(two: dict) -> float:
+    """2 workers / 1 on two idle cores for the CPU work of a 2-worker run (see the module's docstring)."""
+    serial, cpu = two["serial_cpu_s"], two["point_cpu_s"]
+    return (serial + cpu) / (serial + cpu / 2 + cpu / two["points_n"])
+
+
 def bench_kinematic(rounds: int, out: Path) -> dict:
     spec = load_sweep(SWEEPS / "g1_knee_knocker.sweep.toml")
     runs, reference, identical = [], None, True
     load_before = os.getloadavg()
+    start_cpu = worker_start_cpu_s()
     with ray_session(None, 2):
         for r in range(rounds):
             for workers in (1, 2):
                 folder = out / f"kinematic-{workers}w-{r}"
                 shutil.rmtree(folder, ignore_errors=True)
-                started = time.perf_counter()
+                started, driver, daemons = time.perf_counter(), time.process_time(), ray_cpu_s()
                 run = run_sweep(spec, folder, workers=workers, progress=False)
-                wall = time.perf_counter() - started
+                wall, driver = time.perf_counter() - started, time.process_time() - driver
+                daemons = ray_cpu_s() - daemons
                 rows = comparable_rows(folder, spec)
                 reference = reference or rows
                 identical &= rows == reference
                 runs.append({"workers": workers, "threads": run.threads, "points": run.ran, "wall_s": round(wall, 2),
-                             "points_per_min": round(60.0 * run.ran / wall, 1), "load": round(os.getloadavg()[0], 2)})
+                             "points_per_min": round(60.0 * run.ran / wall, 1), "load": round(os.getloadavg()[0], 2),
+                             **accounting(folder, workers, wall, driver, daemons, start_cpu)})
                 print(json.dumps(runs[-1]), flush=True)
     last = out / f"kinematic-2w-{rounds - 1}"
     write_report(last)
     table = read_results(last).to_pylist()
     ratios = [b["points_per_min"] / a["points_per_min"] for a, b in zip(runs[::2], runs[1::2])]
+    quiet = [quiet_ratio(b) for b in runs[1::2]]
     feasible = next(row for row in table if row["kinematic.status"] == "feasible")
     cold = [cold_plan_seconds(last / "points" / feasible["point"] / "sequence.seq.toml") for _ in range(3)]
     statuses: dict = {}
@@ -76,7 +131,7 @@ def bench_kinematic(rounds: int, out: Path) -> dict:
         statuses[key] = statuses.get(key, 0) + 1
     return {
         "runs": runs, "ratio_2_over_1": [round(x, 2) for x in ratios], "median_ratio": round(statistics.median(ratios), 2),
-        "rows_identical": identical, "outcomes": statuses, "load_before": [round(x, 2) for x in load_before],
+        "quiet_ratio": [round(x, 2) for x in quiet], "rows_identical": identical, "outcomes": statuses, "load_before": [round(x, 2) for x in load_before],
         "worker_point_s_median": round(statistics.median(row["kinematic.seconds"] for row in table), 3),
         "cold_mcplan_plan_s_median": round(statistics.median(cold), 2), "map": str(last / "feasibility.png"),
     }
