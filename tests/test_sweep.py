@@ -41,6 +41,19 @@ def ray_cluster():
         yield ray
 
 
+def test_workers_import_this_checkout(ray_cluster):
+    """Ray's worker processes import the planner_core of this tree, not another installed copy, and
+    get one OpenMP thread (hence one OpenBLAS thread) per CPU they hold."""
+    def where():
+        import planner_core
+
+        return planner_core.__file__, os.environ.get("OMP_NUM_THREADS")
+
+    found, threads = ray_cluster.get(ray_cluster.remote(num_cpus=1)(where).remote())
+    assert Path(found).resolve().is_relative_to(REPO), found
+    assert threads == "1"
+
+
 @pytest.fixture(scope="module")
 def six(ray_cluster, tmp_path_factory):
     """The six-point sweep run once on 2 workers: (spec, results folder, rows, comparable rows)."""
