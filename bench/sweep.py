@@ -19,8 +19,9 @@ workers, summed; equal for 1 and 2 workers when nothing oversubscribes the cores
 Ray's client), `outside_points_s` (run wall − points' wall per worker: start-up, waits, the tail) and
 `start_cpu_s` (a fresh worker's imports and G1 with its reach polytopes, measured once),
 `ray_daemons_cpu_s` (raylet and gcs_server over the run). From the 2-worker run (one thread per
-worker; the 1-worker run's OpenBLAS has two threads, which add 20 % CPU per point for an unknown
-share of wall time), `quiet_ratio` is the ratio the same CPU work gives on two idle cores, counting
+worker; the default 1-worker run has two OpenBLAS threads, which plan a point on 1.24 cores at load
+1.3: against that baseline two workers can give at most ~1.6×; `--one-worker-threads 1` compares one
+worker on one thread), `quiet_ratio` is the ratio the same CPU work gives on two idle cores, counting
 driver, daemons and start-up as serial (an upper bound on them): (serial + points) / (serial + points / 2 + one mean point for the tail).
 
 Dynamic: environments/sweeps/g1_knee_knocker_dynamic.sweep.toml (6 points) on 2 workers × 1 thread,
@@ -97,7 +98,7 @@ def quiet_ratio(two: dict) -> float:
     return (serial + cpu) / (serial + cpu / 2 + cpu / two["points_n"])
 
 
-def bench_kinematic(rounds: int, out: Path) -> dict:
+def bench_kinematic(rounds: int, out: Path, one_threads: int | None = None) -> dict:
     spec = load_sweep(SWEEPS / "g1_knee_knocker.sweep.toml")
     runs, reference, identical = [], None, True
     load_before = os.getloadavg()
@@ -108,7 +109,7 @@ def bench_kinematic(rounds: int, out: Path) -> dict:
                 folder = out / f"kinematic-{workers}w-{r}"
                 shutil.rmtree(folder, ignore_errors=True)
                 started, driver, daemons = time.perf_counter(), time.process_time(), ray_cpu_s()
-                run = run_sweep(spec, folder, workers=workers, progress=False)
+                run = run_sweep(spec, folder, workers=workers, threads=one_threads if workers == 1 else None, progress=False)
                 wall, driver = time.perf_counter() - started, time.process_time() - driver
                 daemons = ray_cpu_s() - daemons
                 rows = comparable_rows(folder, spec)
@@ -192,11 +193,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=2, help="1-worker/2-worker pairs of the kinematic sweep")
     parser.add_argument("--dynamic", action="store_true", help="run the dynamic 6-point sweep instead")
+    parser.add_argument("--one-worker-threads", type=int, default=None,
+                        help="threads of the 1-worker runs (default: all CPUs, as `mcplan sweep --workers 1` gives)")
     parser.add_argument("--out", default="/tmp/mcplan-sweep-bench", help="where the results folders go")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = bench_dynamic(out) if args.dynamic else bench_kinematic(args.rounds, out)
+    result = bench_dynamic(out) if args.dynamic else bench_kinematic(args.rounds, out, args.one_worker_threads)
     print(json.dumps(result, indent=1))
 
 
