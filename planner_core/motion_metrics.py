@@ -82,6 +82,8 @@ class ContactFigures(NamedTuple):
     drift_where: str
     sole_height: float    # m: sole centre from its surface plane
     sole_tilt: float      # rad: sole normal from its surface normal
+    hand_force: float = float("inf")   # N: least normal force of a hand in contact (not at the knot it lets go)
+    hand_force_where: str = ""
 
 
 class _Contact(NamedTuple):
@@ -95,7 +97,7 @@ class _Contact(NamedTuple):
     tilt: float           # rad (feet)
 
 
-def _foot(robot, data, sole, wrench, span, foot) -> _Contact:
+def _foot(robot, data, sole, wrench, span, foot, cop_share: float = 1.0) -> _Contact:
     """A foot in contact: the sole frame on the body that touches (soles.sole_frames)."""
     oMs = data.oMi[sole.joint] * sole.placement
     point, R = oMs.translation, oMs.rotation
@@ -104,7 +106,7 @@ def _foot(robot, data, sole, wrench, span, foot) -> _Contact:
     cop = 0.0
     if f_local[2] > 1e-6:
         cop_xy = np.array([-m_local[1], m_local[0]]) / f_local[2]
-        cop = float(np.linalg.norm(np.maximum(0.0, np.abs(cop_xy) - robot.sole_half_extents[foot])))
+        cop = float(np.linalg.norm(np.maximum(0.0, np.abs(cop_xy) - cop_share * robot.sole_half_extents[foot])))
     oMi, local = data.oMi[sole.joint], data.v[sole.joint]    # the sole body's velocity, at the sole centre
     angular = oMi.rotation @ local.angular
     velocity = oMi.rotation @ local.linear + np.cross(angular, point - oMi.translation)
@@ -115,17 +117,20 @@ def _foot(robot, data, sole, wrench, span, foot) -> _Contact:
 
 
 def _hand(robot, model, data, hand) -> _Contact:
-    fid = robot.frame_ids[hand]
+    fid = robot.contact_frame_id(hand)        # its contact patch, where its force acts
     speed = float(np.linalg.norm(pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear))
     return _Contact(data.oMf[fid].translation.copy(), speed, 0.0, 0.0, 0.0, 0.0)
 
 
-def contact_figures(knots: PlanKnots, robot, model: pin.Model) -> ContactFigures:
-    """Friction, CoP, slip, drift and sole pose of every contact at every knot (see ContactFigures)."""
+def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: float = 1.0,
+                    cop_share: float = 1.0) -> ContactFigures:
+    """Friction, CoP, slip, drift and sole pose of every contact at every knot (see ContactFigures);
+    friction against friction_share × μ, the CoP against cop_share × the sole's half extents."""
     data, soles = model.createData(), sole_frames(robot, model)
     weight = robot.mass * GRAVITY
     worst = dict(friction=0.0, cop=0.0, slip=0.0, spin=0.0, free_force=0.0, sole_height=0.0, sole_tilt=0.0)
     drift, where, starts = 0.0, "", {}      # (frame, span t0) -> contact point at the span's first knot
+    hand = (float("inf"), "")
     t = knots.t
     for k in range(len(t)):
         pin.forwardKinematics(model, data, knots.q[k], knots.v[k])
@@ -139,16 +144,20 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model) -> ContactFigures
             normal = np.asarray(span["normal"], dtype=float)
             fn = float(wrench[:3] @ normal)
             ft = float(np.linalg.norm(wrench[:3] - fn * normal))
-            worst["friction"] = max(worst["friction"], max(0.0, ft - span["mu"] * fn, -fn) / weight)
-            c = _foot(robot, data, soles[frame], wrench, span, frame) if frame in FEET else _hand(robot, model, data, frame)
+            worst["friction"] = max(worst["friction"], max(0.0, ft - friction_share * span["mu"] * fn, -fn) / weight)
+            lifting = t[k] >= span["t1"] - TIME_TOL and span["t1"] < t[-1] - TIME_TOL   # at t1 the frame lifts off
+            if frame in HANDS and fn < hand[0] and not lifting:
+                hand = (fn, f"{frame} at t={t[k]:.2f} s")
+            c = (_foot(robot, data, soles[frame], wrench, span, frame, cop_share) if frame in FEET
+                 else _hand(robot, model, data, frame))
             for key, value in (("cop", c.cop), ("spin", c.spin), ("sole_height", c.height), ("sole_tilt", c.tilt)):
                 worst[key] = max(worst[key], value)
             moved = float(np.linalg.norm(c.point - starts.setdefault((frame, span["t0"]), c.point)))
             if moved > drift:
                 drift, where = moved, f"{frame} at t={t[k]:.2f} s"
-            if t[k] < span["t1"] - TIME_TOL or span["t1"] >= t[-1] - TIME_TOL:   # at t1 the frame lifts off
+            if not lifting:
                 worst["slip"] = max(worst["slip"], c.speed)
-    return ContactFigures(drift=drift, drift_where=where, **worst)
+    return ContactFigures(drift=drift, drift_where=where, hand_force=hand[0], hand_force_where=hand[1], **worst)
 
 
 class JointFigures(NamedTuple):

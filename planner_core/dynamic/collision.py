@@ -8,6 +8,8 @@ to the obstacle and J_p the world-frame linear Jacobian of p moving with its joi
 residual, and the same residual written in Python cost 51 µs per pair against 4.4 µs compiled. It is
 only attached to the pairs that can matter: those within collision.activation at a node's
 configuration (`pairs_at`), skipping a foot's shapes on an obstacle whose top that foot stands on.
+A hand holding an obstacle with its contact patch touches it: its shapes' barrier on that obstacle
+acts below HOLD_BOUND instead of the margin (`pair_lower_bounds`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ import crocoddyl  # noqa: F401  (loads libcrocoddyl, which _distance links again
 import numpy as np
 import pinocchio as pin
 
-from ..frames import FEET
+from ..frames import FEET, HANDS
+from ..robot.joints import limb_joints, moved_by
+from ..surfaces import surface_obstacle
 
 try:
     from . import _distance
@@ -41,6 +45,30 @@ def distance_residual(state, nu: int, shapes, obstacles, pairs, exact_below: flo
     return _distance.ShapeDistanceResidual(state, int(nu), [(s.joint, s.placement, s.shape) for s in shapes],
                                            [geometry for _, geometry in obstacles], [tuple(map(int, p)) for p in pairs],
                                            float(exact_below), float(lookback))
+
+
+#: Lower bound (m) of the barrier between a holding hand's shapes and the obstacle it holds: the patch
+#: touches (distance 0), the rest of the hand may not go deeper than this.
+HOLD_BOUND = -0.002
+
+
+def pair_lower_bounds(layout: "ProblemLayout", node, pairs) -> np.ndarray:
+    """Per (shape, obstacle) pair, the distance (m) below which its barrier acts at `node`:
+    collision.margin; for a hand holding an obstacle with its patch, HOLD_BOUND for the hand's shapes
+    and collision.held_margin for the rest of its arm's, on that obstacle."""
+    options = layout.options.collision
+    bounds = np.full(len(pairs), options.margin)
+    model, ids = layout.model, layout.contact_ids
+    for hand in HANDS:
+        if hand not in node.contacts or hand not in layout.robot.hand_patches:
+            continue
+        held = surface_obstacle(layout.scene, layout.kin.planned.contacts[node.segment][hand])
+        own, arm = moved_by(model, ids[hand]), limb_joints(model, ids[hand], ids["RH" if hand == "LH" else "LH"])
+        for index, (shape, obstacle) in enumerate(pairs):
+            joint = layout.shapes[shape].joint
+            if obstacle == held and joint in arm:
+                bounds[index] = HOLD_BOUND if joint in own else min(options.held_margin, options.margin)
+    return bounds
 
 
 def every_pair(layout: "ProblemLayout") -> list[tuple[int, int]]:
@@ -78,7 +106,7 @@ def pair_distances(layout: "ProblemLayout", configurations) -> list:
     probe = distance_residual(layout.state, layout.nu, layout.shapes, layout.obstacles, everything)
     shape_of = np.array([i for i, _ in everything])
     obstacle_of = np.array([j for _, j in everything])
-    below = {f: set(model.subtrees[model.frames[layout.robot.frame_ids[f]].parentJoint]) for f in FEET}   # the foot's own links
+    below = {f: moved_by(model, layout.robot.frame_ids[f]) for f in FEET}   # the foot's own links
     foot_shapes = {f: np.array([s.joint in below[f] for s in layout.shapes]) for f in FEET}
     # a sole resting on an obstacle's top is the contact, not a collision
     resting = {(j, foot): foot_shapes[foot][shape_of] & supports(layout.scene, surface)[obstacle_of]

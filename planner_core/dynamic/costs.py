@@ -22,10 +22,10 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from ..frames import FEET, FRAMES
+from ..frames import FEET, FRAMES, HANDS
 from . import _frames   # the stacked frame-position residual (compiled)
 from . import _stack    # residual costs summed as one, their Gauss-Newton Hessian one product (compiled)
-from .collision import distance_residual
+from .collision import distance_residual, pair_lower_bounds
 from .layout import ProblemLayout
 from .nodes import Node
 
@@ -50,6 +50,16 @@ class NodeContext:
 
     def reference(self, frame: str) -> np.ndarray:
         return self.layout.references[frame][self.index]
+
+    def contact_point(self, hand: str) -> np.ndarray:
+        """Where hand `hand`'s contact point is held at this node (m): its patch on the surface it holds,
+        patch depth below the hand frame's reference along the surface normal; the reference itself for
+        a hand without a patch."""
+        patch = self.layout.robot.hand_patches.get(hand)
+        if patch is None:
+            return self.reference(hand)
+        surface = self.layout.kin.planned.contacts[self.node.segment][hand]
+        return self.reference(hand) - patch.depth * np.asarray(surface.normal, dtype=float)
 
     def sole_placement(self, foot: str) -> pin.SE3:
         """The planned sole frame at this node: the foot's reference, flat as when standing."""
@@ -139,7 +149,8 @@ def contact_costs(costs: NodeCosts, ctx: NodeContext, forces: bool = True) -> No
         if not forces:
             continue
         mu = (1.0 - options.friction_margin) * options.mu(surface.name)
-        cone = crocoddyl.FrictionCone(R, mu, options.friction_facets, True, options.normal_force_margin * layout.robot.mass * 9.81)
+        least = options.normal_force_margin * layout.robot.mass * 9.81
+        cone = crocoddyl.FrictionCone(R, mu, options.friction_facets, True, least if frame in FEET else max(least, options.hand_min_force))
         costs.add(f"friction_{frame}", crocoddyl.ResidualModelContactFrictionCone(layout.state, fid, cone, costs.nu),
                   w.friction * layout.weight_scale,
                   crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)), contact=True)
@@ -180,6 +191,19 @@ def tracking(costs: NodeCosts, ctx: NodeContext, terminal: bool = False) -> None
     costs.add("rotation_T", residual, w.torso_rotation)
 
 
+def palm_alignment(costs: NodeCosts, ctx: NodeContext) -> None:
+    """A hand holding with its contact patch: the patch's normal against the surface's. The residual is
+    the patch frame's rotation error from layout.patch_rotations (rad, in that reference's axes), its
+    spin about the normal left free (weight 0)."""
+    layout = ctx.layout
+    for hand in HANDS:
+        if hand in ctx.node.contacts and hand in layout.patch_rotations:
+            residual = crocoddyl.ResidualModelFrameRotation(layout.state, layout.contact_ids[hand],
+                                                            layout.patch_rotations[hand][ctx.index], costs.nu)
+            costs.add(f"palm_{hand}", residual, layout.options.weights.hand_alignment,
+                      crocoddyl.ActivationModelWeightedQuad(np.array([1.0, 1.0, 0.0])))
+
+
 def control(costs: NodeCosts, ctx: NodeContext) -> None:
     layout = ctx.layout
     activation = crocoddyl.ActivationModelWeightedQuad(1.0 / layout.u_limit**2)
@@ -214,7 +238,7 @@ def collision(costs: NodeCosts, ctx: NodeContext) -> None:
             continue
         # the barrier acts below the margin only: farther pairs may skip coal (see distance_residual)
         residual = distance_residual(layout.state, costs.nu, layout.shapes, layout.obstacles, chosen, margin, lookback)
-        bounds = crocoddyl.ActivationBounds(np.full(len(chosen), margin), np.full(len(chosen), BIG))
+        bounds = crocoddyl.ActivationBounds(pair_lower_bounds(layout, ctx.node, chosen), np.full(len(chosen), BIG))
         costs.add(name, residual, layout.options.weights.collision, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
 
@@ -225,5 +249,5 @@ def landing(costs: NodeCosts, ctx: NodeContext) -> None:
     for frame in sorted(new):
         fid = layout.contact_ids[frame]
         residual = (crocoddyl.ResidualModelFramePlacement(layout.state, fid, ctx.sole_placement(frame), 0) if frame in FEET
-                    else crocoddyl.ResidualModelFrameTranslation(layout.state, fid, ctx.reference(frame), 0))
+                    else crocoddyl.ResidualModelFrameTranslation(layout.state, fid, ctx.contact_point(frame), 0))
         costs.add(f"land_{frame}", residual, layout.options.weights.impulse_track)

@@ -7,7 +7,7 @@ by problem.build.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping, NamedTuple
 
@@ -59,6 +59,9 @@ class ProblemLayout:
     boxes: Mapping[str, tuple[np.ndarray, np.ndarray]]   # frame -> (lo, hi) per node, inside its regions
     surface_rotations: Mapping[tuple, np.ndarray]        # surface normal -> surface_rotation at the start's yaw
     weight_scale: float                       # 1 / (m g)²: force residuals relative to body weight
+    #: hand with a contact patch -> (len(nodes) × 3 × 3) the patch frame's reference rotation at the
+    #: nodes where it holds (initial.with_patch_rotations; identity elsewhere)
+    patch_rotations: Mapping[str, np.ndarray] = field(default_factory=lambda: MappingProxyType({}))
 
     @property
     def nu(self) -> int:
@@ -105,7 +108,7 @@ def make_layout(kin_plan, robot, scene, options: DynamicOptions, method: str, sh
 def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
     """A copy of the robot's model with a frame at each foot's sole centre (soles.sole_frames) and at
     least `armature` (kg·m²) of reflected rotor inertia on every actuated joint; and the contact frame
-    id of every foot (its sole frame) and hand (its planned frame)."""
+    id of every foot (its sole frame) and hand (its contact patch, else its planned frame)."""
     model = pin.Model(robot.model)
     if armature:
         values = model.armature.copy()
@@ -116,7 +119,7 @@ def model_with_soles(robot, armature: float = 0.0) -> tuple[pin.Model, dict]:
         ids[foot] = model.addFrame(pin.Frame(SOLE_FRAME.format(foot), joint, model.getFrameId(model.names[joint]),
                                              placement, pin.FrameType.OP_FRAME))
     for hand in HANDS:
-        ids[hand] = robot.frame_ids[hand]
+        ids[hand] = model.getFrameId(robot.model.frames[robot.contact_frame_id(hand)].name)
     return model, ids
 
 
