@@ -272,7 +272,8 @@ def test_workbench_opens_a_results_folder_and_loads_a_point(six):
         assert session.scene.obstacles[0].vertices[:, 2].max() == pytest.approx(rows[2]["sill_height"])
         stored = read_plan_document(out / rows[2]["plan"])["kinematic"]["frames"]["LF"]
         pieces = session.result.plan.trajectories["LF"].pieces
-        np.testing.assert_array_equal(pieces[-1].control_points, np.array(stored[-1]["control_points"]))
+        # the same plan to a nanometre (the sweep's worker and the GUI run BLAS on different thread counts)
+        np.testing.assert_allclose(pieces[-1].control_points, np.array(stored[-1]["control_points"]), rtol=0, atol=1e-9)
     finally:
         wb.close()
         server.stop()
