@@ -48,6 +48,8 @@ class Violation:
     frame: str | None
     family: str
     amount: float
+    #: where it happens (world m), when one point says it: a passage's narrowest point
+    point: tuple[float, float, float] | None = None
 
     def describe(self) -> str:
         parts = []

@@ -95,7 +95,9 @@ def narrow_sill_scene():
 def test_a_passage_narrower_than_the_clearance_is_named():
     robot = load_robot("g1")
     scene = narrow_sill_scene()
-    table = {"robot": "g1", "environment": "knee_knocker", "segments": [{"duration": 3.0, "motion": {"LF": [0.52, 0.12, 0.0]}}]}
+    # 10 cm further back than the scene's start: standing there, G1's hands are clear of the raised sill
+    table = {"robot": "g1", "environment": "knee_knocker", "start": {"xy": [-0.1, 0.0], "yaw": 0.0},
+             "segments": [{"duration": 3.0, "motion": {"LF": [0.52, 0.12, 0.0]}}]}
     sequence = sequence_from_table(table, Path("narrow.seq.toml"))
     with pytest.raises(InfeasibleError) as caught:
         KinematicPlanner(scene, robot).plan(sequence)
@@ -107,6 +109,7 @@ def test_a_passage_narrower_than_the_clearance_is_named():
     assert 0.25 <= x <= 0.45 and 1.73 <= z <= 1.89, message
     [violation] = caught.value.violations
     assert violation.frame == "LF" and violation.segment == 0 and violation.amount > 0
+    assert np.allclose(violation.point, (x, violation.point[1], z), atol=0.006)    # the workbench marks it there
 
 
 def test_free_space_grid_agrees_with_the_inflated_scene():

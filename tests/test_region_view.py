@@ -89,5 +89,11 @@ def test_a_leg_whose_region_path_failed_is_drawn_dashed(workbench):
     start = good.plan.trajectories["LF"].position([float(sequence.times[segment])])[0]
     assert np.allclose(points[0, 0], start, atol=1e-3)
     assert "segment" in wb.status_text and f"segment {segment + 1}, LF" in wb.status_text
+    assert len(wb.view.failed_leg_handles) == 1                # no narrowest point given: none marked
+    narrow = InfeasibleError("region sequencing", (Violation(segment=segment, frame="LF", family="no passage",
+                                                             amount=0.05, point=(0.33, 0.0, 0.36)),))
+    wb.on_plan(PlanResult(good.generation, sequence, None, narrow, str(narrow)))
+    marker = wb.view.failed_leg_handles[1]
+    assert np.allclose(marker.position, (0.33, 0.0, 0.36), atol=1e-3)
     wb.on_plan(good)
-    assert wb.view.failed_leg_handle is None
+    assert wb.view.failed_leg_handle is None and not wb.view.failed_leg_handles

@@ -139,8 +139,8 @@ class Workbench:
         self.show_time()
 
     def failed_leg(self, result: PlanResult) -> tuple:
-        """(frame, start, goal) of the leg whose region path failed, or (None,): the frame's position at
-        its segment's start in the last drawn plan, and its target."""
+        """(frame, start, goal, narrowest point or None) of the leg whose region path failed, or (None,):
+        the frame's position at its segment's start in the last drawn plan, and its target."""
         error = result.error
         if not isinstance(error, InfeasibleError) or error.stage != "region sequencing" or not error.violations:
             return (None,)
@@ -151,7 +151,7 @@ class Workbench:
         if plan is None or frame is None or goal is None or isinstance(goal, str):
             return (None,)
         start = plan.trajectories[frame].position([min(float(result.sequence.times[segment]), plan.duration)])[0]
-        return frame, start, goal
+        return frame, start, goal, violation.point
 
     def on_seeds(self, previews) -> None:
         self.view.draw_seeds(previews)

@@ -169,7 +169,7 @@ class SceneView:
     on_auto_seed_click: object = None      # Callable[[PlannedSeed], None]: a click on an automatic seed
     target_handles: dict = field(default_factory=dict)
     reach_handle: object = None
-    failed_leg_handle: object = None
+    failed_leg_handles: list = field(default_factory=list)
     reach_polytopes: dict | None = None
     highlighted_frames: set = field(default_factory=set)
     time: float = 0.0              # s, of the latest show_time
@@ -285,18 +285,26 @@ class SceneView:
                     )
             self.highlighted_frames = set(frames)
 
-    def draw_failed_leg(self, frame: str | None, start=None, goal=None) -> None:
-        """A leg whose region path failed: a dashed line from where the frame starts to its target,
-        in its colour (None: remove it)."""
+    def draw_failed_leg(self, frame: str | None, start=None, goal=None, narrowest=None) -> None:
+        """A leg whose region path failed: a dashed line from where the frame starts to its target and,
+        when the planner found one, a sphere at the passage's narrowest point (None: remove them)."""
         with self.lock:
-            if self.failed_leg_handle is not None:
-                self.failed_leg_handle.remove()
-                self.failed_leg_handle = None
+            for handle in self.failed_leg_handles:
+                handle.remove()
+            self.failed_leg_handles = []
             if frame is None:
                 return
-            self.failed_leg_handle = self.server.scene.add_line_segments(
+            self.failed_leg_handles.append(self.server.scene.add_line_segments(
                 "/failed_leg", dashed_segments(np.asarray(start, float), np.asarray(goal, float)), colors=ERROR_COLOR,
-                thickness=0.012)
+                thickness=0.012))
+            if narrowest is not None:
+                self.failed_leg_handles.append(self.server.scene.add_icosphere(
+                    "/failed_leg_narrowest", radius=0.03, color=ERROR_COLOR, position=tuple(float(v) for v in narrowest)))
+
+    @property
+    def failed_leg_handle(self):
+        """The failed leg's dashed line, or None."""
+        return self.failed_leg_handles[0] if self.failed_leg_handles else None
 
     def set_region_visible(self, frame: str, visible: bool) -> None:
         with self.lock, self.server.atomic():

@@ -188,5 +188,6 @@ def no_passage(frame_regions: FrameRegions, start: np.ndarray, goal: np.ndarray,
              f"(on a {100 * STEP:.0f} cm grid)")
     family = (f"no passage from {np.round(start, 3).tolist()} to {np.round(goal, 3).tolist()} wider than "
               f"{200 * clearance:.0f} cm (twice its clearance); the narrowest point is {where}; too narrow")
+    point = None if bottleneck.point is None else tuple(float(v) for v in bottleneck.point)
     return InfeasibleError("region sequencing", (Violation(segment=segment, frame=frame_regions.frame, family=family,
-                                                           amount=2 * (clearance - bottleneck.clearance)),))
+                                                           amount=2 * (clearance - bottleneck.clearance), point=point),))
