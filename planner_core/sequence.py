@@ -23,12 +23,13 @@ from .frames import FEET, FOOT_OF, FRAMES, HANDS
 from .geometry import frozen_array
 from .scene import MAX_SEEDS, Scene, Start, Surface, check_seed, read_start, resolve_environment
 from .spec import Fields, as_vector, read_toml
-from .surfaces import project_onto_face, surface_face
+from .surfaces import beside_face, project_onto_face, surface_face
 
 AUTO = "auto"
 #: A foot target must lie this close (m) to a contact surface.
 FOOT_ON_SURFACE_TOL = 0.02
-#: A fixed hand whose position is within its clearance plus this (m) of a surface holds it.
+#: A fixed hand whose position is within its clearance plus this (m) of a surface holds it, if it is
+#: also within this of the surface's face (in the plane: a target beside the jamb does not hold it).
 HAND_HOLD_TOL = 0.03
 #: Segment durations (s), the number of segments and the whole sequence's duration (s) a file may ask
 #: for: the checks sample every curve at 1 kHz, the dynamic stage puts a knot every few centiseconds.
@@ -262,11 +263,13 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
                 surface_of[frame] = surface
             elif frame in HANDS:
                 surface, distance = nearest_surface(scene, target)
-                holds = surface is not None and distance <= robot.clearance[frame] + HAND_HOLD_TOL
+                face = surface_face(scene, surface) if surface is not None else None
+                holds = (surface is not None and distance <= robot.clearance[frame] + HAND_HOLD_TOL
+                         and beside_face(target, surface, face) <= HAND_HOLD_TOL)
                 surface_of[frame] = surface if holds else None
                 patch = robot.hand_patches.get(frame)
                 if holds and patch is not None:   # the patch onto the surface, the frame behind it
-                    point = project_onto_face(target, surface, surface_face(scene, surface))
+                    point = project_onto_face(target, surface, face)
                     segment_projected[frame] = HandContact(frozen_array(target), frozen_array(point))
                     target = point + patch.depth * np.asarray(surface.normal)
             segment_targets[frame] = target

@@ -72,3 +72,11 @@ def project_onto_face(point: np.ndarray, surface, face: np.ndarray | None, margi
         if np.linalg.norm(candidate - target) < distance:
             best, distance = candidate, float(np.linalg.norm(candidate - target))
     return origin + best @ axes
+
+
+def beside_face(point: np.ndarray, surface, face: np.ndarray | None) -> float:
+    """How far (m) `point`, projected onto the surface's plane, lies outside the face (0 inside it, and
+    on a surface without a face)."""
+    point = np.asarray(point, dtype=float)
+    on_plane = point - surface.distance(point) * surface.normal
+    return float(np.linalg.norm(project_onto_face(point, surface, face, margin=0.0) - on_plane))

@@ -3,6 +3,8 @@ surfaces they hold."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -12,8 +14,8 @@ from planner_core.errors import SpecError
 from planner_core.robot import load_robot
 from planner_core.robot.collision_geometry import MAX_HULL_VERTICES, hull_loss, hull_vertices, mesh_points
 from planner_core.scene import load_scene
-from planner_core.sequence import load_sequence, plan_targets
-from planner_core.surfaces import EDGE_MARGIN, project_onto_face, surface_face
+from planner_core.sequence import load_sequence, plan_targets, sequence_from_table
+from planner_core.surfaces import EDGE_MARGIN, beside_face, project_onto_face, surface_face
 
 from conftest import ROBOT_NAMES, missing_models_reason, shared_robot_path
 
@@ -105,6 +107,19 @@ def test_projection_keeps_the_edge_margin_on_the_jamb_face():
     assert np.allclose(clamped, [0.325 + EDGE_MARGIN, 0.382, 0.95])
     ground = next(s for s in scene.surfaces if s.name == "ground")
     assert surface_face(scene, ground) is None
+
+
+def test_a_hand_target_beside_the_jamb_face_does_not_hold_it():
+    scene = load_scene("knee_knocker")
+    surface = next(s for s in scene.surfaces if s.name == "left_jamb_inner")
+    face = surface_face(scene, surface)
+    assert beside_face([0.35, 0.33, 0.95], surface, face) == pytest.approx(0.0, abs=1e-12)
+    assert beside_face([-0.6, 0.33, 0.95], surface, face) == pytest.approx(0.925)    # 0.925 m before its front edge
+    robot = _robot("g1")
+    table = {"robot": "g1", "environment": "knee_knocker",
+             "segments": [{"duration": 3.0, "motion": {"LH": [-0.6, 0.33, 0.95]}}, {"duration": 3.0, "motion": {"LF": [0.1, 0.12, 0.0]}}]}
+    planned = plan_targets(sequence_from_table(table, Path("beside.seq.toml")), scene, robot)
+    assert planned.hand_contacts[0] == {} and "LH" not in planned.contacts[1]     # not projected onto the jamb
 
 
 @pytest.mark.parametrize("name", WITH_PATCHES)

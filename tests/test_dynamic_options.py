@@ -113,9 +113,11 @@ def test_a_bad_profile_option_names_the_file_and_the_field(tmp_path):
 def test_the_packaged_profiles_load_their_options(robot_path):
     ergocub = DynamicOptions.for_robot(load_robot("ergocub", search_path=robot_path))
     assert ergocub.collision.margin == 0.03 and ergocub.discretisation.dt == 0.07 and ergocub.weights.velocity == 50
+    valkyrie = DynamicOptions.for_robot(load_robot("valkyrie", search_path=robot_path))
+    assert set(valkyrie.model.locked_joints) == {"lowerNeckPitch", "neckYaw", "upperNeckPitch"}
+    assert valkyrie.collision.samples == 2 and valkyrie.weights.joint_limits == 1e6
     g1 = DynamicOptions.for_robot(load_robot("g1"))
-    assert len(g1.model.locked_joints) == 6 and all("_wrist_" in name for name in g1.model.locked_joints)
-    assert g1.collision.margin == DynamicOptions().collision.margin
+    assert g1.model.locked_joints == () and g1.collision.margin == DynamicOptions().collision.margin
 
 
 def test_docs_list_every_option_with_its_default_and_range():

@@ -70,7 +70,7 @@ def test_cache_is_rebuilt_when_the_profile_changes(tmp_path, monkeypatch):
     again = reach_polytopes(robot)
     assert len(builds) == 1, "an unchanged profile must reuse the cache"
     assert all(np.allclose(first[f].A, again[f].A, atol=1e-12) and np.allclose(first[f].b, again[f].b, atol=1e-12) for f in first)
-    tuned = profile.read_text().replace('dynamic_locked_joints = ["*_wrist_*"]', 'dynamic_locked_joints = ["left_wrist_*"]', 1)
+    tuned = profile.read_text().replace('model = "example-robot-data:g1"', 'model = "example-robot-data:g1"\ndynamic_locked_joints = ["left_wrist_*"]', 1)
     tuned += "\n[dynamic_weights]\n# tuned\ncop = 2e6\n"
     assert "left_wrist_*" in tuned
     profile.write_text(tuned)   # no reach input
