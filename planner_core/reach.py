@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
+from .cache import user_cache_dir, writable
 from .errors import SpecError
 from .frames import FRAMES, REACH_FRAMES
 from .geometry import Polytope, chebyshev_ball
@@ -238,8 +239,7 @@ def cache_key(robot: Robot) -> str:
 def cache_paths(robot: Robot) -> tuple[Path, Path]:
     """(next to the profile, user cache folder) locations of the robot's cache file."""
     name = f"{Path(robot.profile_path).stem}.reach.npz"
-    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mcplan"
-    return Path(robot.profile_path).parent / name, user / name
+    return Path(robot.profile_path).parent / name, user_cache_dir() / name
 
 
 def load_cached(robot: Robot) -> dict[str, Polytope] | None:
@@ -264,18 +264,10 @@ def save_cache(robot: Robot, polytopes: dict[str, Polytope]) -> Path:
     for frame, polytope in polytopes.items():
         arrays[f"A_{frame}"], arrays[f"b_{frame}"] = polytope.A, polytope.b
     for path in cache_paths(robot):
-        if _writable(path.parent):
+        if writable(path.parent):
             path.parent.mkdir(parents=True, exist_ok=True)
             temporary = path.with_name(path.name + ".tmp.npz")
             np.savez(temporary, **arrays)
             os.replace(temporary, path)
             return path
     raise SpecError(robot.profile_path, "<cache>", f"no writable cache folder ({', '.join(str(p.parent) for p in cache_paths(robot))})")
-
-
-def _writable(folder: Path) -> bool:
-    """Whether `folder` exists and is writable, or can be created inside a writable folder."""
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    return existing.is_dir() and os.access(existing, os.W_OK)

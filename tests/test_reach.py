@@ -90,7 +90,7 @@ def test_cache_falls_back_to_the_user_folder(tmp_path, monkeypatch, robots):
     profile.write_text((robots_dir() / "g1.toml").read_text())
     robot = replace(robots("g1"), profile_path=profile, reach=ReachOptions(samples=300, planes=8))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    monkeypatch.setattr(reach, "_writable", lambda folder: folder != profile.parent)
+    monkeypatch.setattr(reach, "writable", lambda folder: folder != profile.parent)
     polytopes = {f: Polytope.box([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]) for f in REACH_FRAMES}
     path = reach.save_cache(robot, polytopes)
     assert path == tmp_path / "xdg" / "mcplan" / "g1.reach.npz"

@@ -92,16 +92,15 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
 
 def run_plan(args: argparse.Namespace) -> int:
     from planner_core.inputs import read_inputs
-    from planner_core.kinematic import plan_kinematic
+    from planner_core.kinematic import plan_verified
     from planner_core.plan_io import write_plan
-    from planner_core.reach import reach_polytopes
-    from planner_core.verify import verify_kinematic
 
     inputs = read_inputs(args.sequence, args.robot_path)
     scene, robot, sequence = inputs.scene, inputs.robot, inputs.sequence
-    plan = plan_kinematic(scene, robot, sequence)
+    verified = plan_verified(scene, robot, sequence)
+    plan = verified.plan
     print(stage_table(plan))
-    reports = [("kinematic", verify_kinematic(plan, scene, robot, reach_polytopes(robot)))]
+    reports = [("kinematic", verified.report)]
     dynamic = None
     if args.dynamic:
         from planner_core.dynamic import plan_dynamic

@@ -1,7 +1,7 @@
 """Kinematic stage (paper IV-B): motion sequence → region sequences → OCP (7) → timing → OCP (15).
 
 `plan_kinematic(scene, robot, sequence)` plans from scratch and returns only a plan that passes the
-independent checks (verify.py). `KinematicPlanner` plans without them (they take several warm re-plans' time) but
+independent checks (verify.py); `plan_verified` returns their report with it. `KinematicPlanner` plans without them (they take several warm re-plans' time) but
 keeps what does not change between calls — IRIS regions per (frame, seed), the compiled CVXPY
 Bézier problem per region layout and its near-active rows — so that the workbench's live loop
 re-plans in tens of milliseconds after a target or seed moves. While the layout (region sequence and
@@ -26,6 +26,7 @@ from ..iris import IrisOptions, Region
 from ..reach import reach_polytopes
 from ..scene import Scene
 from ..sequence import MotionSequence, PlannedSequence, plan_targets
+from ..checks import Report
 from ..verify import verify_kinematic
 from .active_set import WarmStart, resolve, solve_full
 from .bezier_ocp import BezierOptions, BezierProblem, build_bezier
@@ -37,7 +38,7 @@ from .result import SCENE, SEQUENCE, BezierPiece, FrameTrajectory, KinematicPlan
 from .solvers import KEPT, SolveStatus, solve_problem
 from .timing import distribute_time
 
-__all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "plan_kinematic"]
+__all__ = ["KinematicOptions", "KinematicPlanner", "KinematicPlan", "VerifiedPlan", "plan_kinematic", "plan_verified"]
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,15 @@ def assemble_plan(sequence, planned, regions, frame_regions, offsets, bezier: Be
     )
 
 
-def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> KinematicPlan:
+@dataclass(frozen=True)
+class VerifiedPlan:
+    """A plan from scratch and the independent checks it passed (verify_kinematic)."""
+
+    plan: KinematicPlan
+    report: Report
+
+
+def plan_verified(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> VerifiedPlan:
     """Plan the kinematic guides from scratch (see KinematicPlanner for repeated planning). The plan
     is returned only if it passes every independent check (verify_kinematic); otherwise an
     InfeasibleError names the failed checks (a solver's answer that is wrong is never returned)."""
@@ -200,4 +209,9 @@ def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: Kinem
         failed = "; ".join(f"{c.name} ({c.frame}) {c.value:.3g} > {c.tolerance:.3g}" for c in report.failed[:6])
         raise InfeasibleError("kinematic plan", detail=f"the solved plan fails {len(report.failed)} independent "
                                                        f"checks: {failed}")
-    return plan
+    return VerifiedPlan(plan, report)
+
+
+def plan_kinematic(scene: Scene, robot, sequence: MotionSequence, options: KinematicOptions | None = None) -> KinematicPlan:
+    """plan_verified(...).plan: a plan from scratch that passes every independent check."""
+    return plan_verified(scene, robot, sequence, options).plan

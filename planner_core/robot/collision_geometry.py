@@ -9,6 +9,8 @@ clearance verification, the workbench, the simulation): the URDF's collision geo
 
 Each hull is decimated to at most MAX_HULL_VERTICES of its own vertices (hull_vertices): what that cuts
 off is below a millimetre on the packaged robots (`hull_loss`, checked by tests/test_collision_geometry.py).
+The decimated vertices are kept in the user cache, keyed by the mesh's vertices (about 1.5 s of G1's
+load, see docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -20,12 +22,15 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial import ConvexHull
 
+from ..cache import cached_array, content_key
 from ..spec import Fields
 
 #: Most vertices kept in a link's visual hull (the issue's budget; coal's GJK cost grows with it).
 MAX_HULL_VERTICES = 200
 #: Vertices added per round while decimating a hull (one per hull face).
 ROUND_VERTICES = 8
+#: Bump when hull_vertices changes, so that cached hulls are recomputed.
+HULL_VERSION = "1"
 #: Suffix of the geometry objects added from visual meshes.
 HULL_SUFFIX = "_hull"
 
@@ -58,6 +63,13 @@ def hull_vertices(points: np.ndarray, budget: int = MAX_HULL_VERTICES) -> np.nda
         chosen.update(picked)
     kept = vertices[sorted(chosen)]
     return kept[ConvexHull(kept).vertices]
+
+
+def cached_hull_vertices(points: np.ndarray) -> np.ndarray:
+    """hull_vertices(points), from the user cache when these exact points were decimated before."""
+    points = np.ascontiguousarray(points, dtype=float)
+    key = content_key(f"hull-{HULL_VERSION}-{MAX_HULL_VERTICES}-{ROUND_VERTICES}", str(points.shape), points.tobytes())
+    return cached_array("hulls", key, lambda: hull_vertices(points))
 
 
 def hull_loss(points: np.ndarray, vertices: np.ndarray) -> float:
@@ -111,7 +123,7 @@ def complete_collision(root: Fields, model: pin.Model, collision: pin.GeometryMo
         points = mesh_points(item)
         if points is None or len(points) < 4:
             continue
-        hull = convex(hull_vertices(points))
+        hull = convex(cached_hull_vertices(points))
         out.addGeometryObject(pin.GeometryObject(item.name + HULL_SUFFIX, item.parentJoint, item.parentFrame,
                                                  pin.SE3(item.placement), hull))
     return out

@@ -100,16 +100,15 @@ def obstacle_margin(plan, scene, robot) -> tuple[float, str]:
 
 def run_kinematic(context: Context, products: Mapping) -> StageOutcome:
     """A fresh plan (never a warm re-plan: a point's row must not depend on the points before it)."""
-    from ..kinematic import plan_kinematic
-    from ..verify import verify_kinematic
+    from ..kinematic import plan_verified
 
-    plan = plan_kinematic(context.scene, context.robot, context.sequence)
-    report = verify_kinematic(plan, context.scene, context.robot, context.reach)
+    verified = plan_verified(context.scene, context.robot, context.sequence)
+    plan = verified.plan
     margin, where = obstacle_margin(plan, context.scene, context.robot)
     figures = {"regions": len(plan.regions), "pieces": sum(len(t.pieces) for t in plan.trajectories.values()),
                "solver": plan.solvers.get("bezier", ""), "min_margin_m": margin, "min_margin_at": where,
                **{f"{stage}_seconds": float(plan.timings_s[stage]) for stage in ("iris", "polygonal", "bezier")}}
-    return checked(report, figures, plan)
+    return checked(verified.report, figures, plan)
 
 
 def run_dynamic(context: Context, products: Mapping) -> StageOutcome:
