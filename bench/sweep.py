@@ -2,6 +2,7 @@
 
     python bench/sweep.py [--rounds 2] [--out /tmp/mcplan-sweep-bench]      # the 10 × 5 kinematic sweep
     python bench/sweep.py --dynamic                                        # the 6-point dynamic sweep
+    python bench/sweep.py --ceiling                                        # the same points in plain processes
 
 Kinematic: environments/sweeps/g1_knee_knocker.sweep.toml (sill height 0.30-0.50 m × opening width
 0.45-0.85 m, 50 points), run from scratch into a fresh folder with 1 worker, then 2 workers,
@@ -23,6 +24,12 @@ worker; the default 1-worker run has two OpenBLAS threads, which plan a point on
 1.3: against that baseline two workers can give at most ~1.6×; `--one-worker-threads 1` compares one
 worker on one thread), `quiet_ratio` is the ratio the same CPU work gives on two idle cores, counting
 driver, daemons and start-up as serial (an upper bound on them): (serial + points) / (serial + points / 2 + one mean point for the tail).
+
+Ceiling (`--ceiling`): what this machine gives two independent processes on the same work, with no
+Ray, driver or start-up in the figure: the 50 points planned by a PointWorker in one process, then by
+two processes at once (even and odd points), `rounds` times alternately, each process timing only
+its points (its imports and G1 loaded before its clock starts). Prints each run's points wall and CPU
+and the median ratio one / two, the most the sweep's 2-worker / 1-worker ratio can reach here.
 
 Dynamic: environments/sweeps/g1_knee_knocker_dynamic.sweep.toml (6 points) on 2 workers × 1 thread,
 then each point planned alone here (plan_kinematic, plan_dynamic with the point's options at the
@@ -138,6 +145,56 @@ def bench_kinematic(rounds: int, out: Path, one_threads: int | None = None) -> d
     }
 
 
+CEILING_CODE = """
+import json, sys, time
+from pathlib import Path
+from planner_core.sweep import load_sweep
+from planner_core.sweep.points import build_inputs, design_points, write_inputs
+from planner_core.sweep.worker import PointWorker
+out, part, step = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+spec = load_sweep(Path(sys.argv[4]))
+inputs = [build_inputs(spec, p, out, {}) for p in design_points(spec)][part::step]
+for item in inputs:
+    write_inputs(item)
+worker = PointWorker(("kinematic",), None, 1, ("g1",))
+sys.stdout.write("ready\\n"); sys.stdout.flush(); sys.stdin.readline()
+wall, cpu = time.perf_counter(), time.process_time()
+for item in inputs:
+    worker.run(item)
+print(json.dumps({"points": len(inputs), "wall_s": time.perf_counter() - wall, "cpu_s": time.process_time() - cpu}))
+"""
+
+
+def plain_processes(out: Path, processes: int) -> dict:
+    """The sweep's points split over `processes` plain processes started together (see --ceiling);
+    the clocks start once every process has loaded G1."""
+    folder = out / f"ceiling-{processes}"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    children = [subprocess.Popen([sys.executable, "-c", CEILING_CODE, str(folder), str(k), str(processes),
+                                  str(SWEEPS / "g1_knee_knocker.sweep.toml")], cwd=ROOT, env=env, text=True,
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE) for k in range(processes)]
+    for child in children:
+        assert child.stdout.readline().strip() == "ready"
+    for child in children:
+        child.stdin.write("go\n")
+        child.stdin.flush()
+    results = [json.loads(child.communicate()[0].strip().splitlines()[-1]) for child in children]
+    return {"processes": processes, "points_wall_s": round(max(r["wall_s"] for r in results), 2),
+            "points_cpu_s": round(sum(r["cpu_s"] for r in results), 2), "load": round(os.getloadavg()[0], 2)}
+
+
+def bench_ceiling(rounds: int, out: Path) -> dict:
+    runs = []
+    for _ in range(rounds):
+        for processes in (1, 2):
+            runs.append(plain_processes(out, processes))
+            print(json.dumps(runs[-1]), flush=True)
+    ratios = [a["points_wall_s"] / b["points_wall_s"] for a, b in zip(runs[::2], runs[1::2])]
+    return {"runs": runs, "ratio_1_over_2": [round(x, 2) for x in ratios], "median_ratio": round(statistics.median(ratios), 2)}
+
+
 def single_dynamic(folder: Path, dynamic_settings) -> dict:
     """One point planned alone, in this process, with the default thread count."""
     from planner_core.dynamic import DynamicOptions, plan_dynamic
@@ -193,13 +250,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=2, help="1-worker/2-worker pairs of the kinematic sweep")
     parser.add_argument("--dynamic", action="store_true", help="run the dynamic 6-point sweep instead")
+    parser.add_argument("--ceiling", action="store_true", help="the points in 1 then 2 plain processes, without Ray")
     parser.add_argument("--one-worker-threads", type=int, default=None,
                         help="threads of the 1-worker runs (default: all CPUs, as `mcplan sweep --workers 1` gives)")
     parser.add_argument("--out", default="/tmp/mcplan-sweep-bench", help="where the results folders go")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = bench_dynamic(out) if args.dynamic else bench_kinematic(args.rounds, out, args.one_worker_threads)
+    if args.ceiling:
+        result = bench_ceiling(args.rounds, out)
+    else:
+        result = bench_dynamic(out) if args.dynamic else bench_kinematic(args.rounds, out, args.one_worker_threads)
     print(json.dumps(result, indent=1))
 
 
