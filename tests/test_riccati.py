@@ -25,6 +25,9 @@ from planner_core.scene import load_scene
 #: Relative agreement of gains and value functions: rounding (FMA, summation order) amplified by Quu's
 #: conditioning; measured 3e-10 on G1's knee-knocker problem.
 RTOL = 1e-7
+#: Costs after several iterations whose arithmetic rounds differently (measured up to 2.3e-7: the
+#: paired line search's rollouts at iteration 6, on a Xeon with AVX-512, where 1e-7 failed).
+ITERATED_RTOL = 1e-6
 
 
 def build_step(folder):
@@ -78,7 +81,10 @@ def test_backward_pass_matches_crocoddyl(problem, kind, feasible):
 
 
 def test_a_few_iterations_follow_crocoddyl(problem):
-    """Three iterations from the guess: the same costs and step lengths (the rollouts are Crocoddyl's)."""
+    """Three iterations from the guess: the same step lengths and the same costs up to rounding (the
+    rollouts are Crocoddyl's; the backward pass is compiled with FMA, which rounds otherwise, and the
+    iterations amplify it: 1e-10 at the first cost, 1.8e-8 at the third on a Xeon with AVX-512 here,
+    against 1e-3 and more for a wrong gain or regularisation)."""
     dp, xs, us = problem
     runs = []
     for solver in (crocoddyl.SolverBoxFDDP(dp.problem), _riccati.SolverBoxFDDP(dp.problem)):
@@ -89,7 +95,7 @@ def test_a_few_iterations_follow_crocoddyl(problem):
     (cost_theirs, steps_theirs), (cost_ours, steps_ours) = runs
     assert len(cost_ours) == len(cost_theirs) >= 3
     np.testing.assert_array_equal(steps_ours, steps_theirs)
-    np.testing.assert_allclose(cost_ours, cost_theirs, rtol=1e-8)
+    np.testing.assert_allclose(cost_ours, cost_theirs, rtol=ITERATED_RTOL)
 
 
 #: Step lengths that are the second of a pair (1/2, 1/8, ...): taken from the twin datas
@@ -140,7 +146,7 @@ def test_the_line_search_in_pairs_takes_the_steps_of_crocoddyls(problem, kind):
     assert paired == [0, 12]
     assert SECOND_OF_A_PAIR & set(steps_two) and set(steps_two) - SECOND_OF_A_PAIR
     np.testing.assert_array_equal(steps_two, steps_one)
-    np.testing.assert_allclose(costs_two, costs_one, rtol=1e-7)
+    np.testing.assert_allclose(costs_two, costs_one, rtol=ITERATED_RTOL)
     np.testing.assert_allclose(gaps_two, gaps_one, rtol=1e-5, atol=1e-12)
     np.testing.assert_allclose(xs_two, xs_one, rtol=0, atol=1e-6)
 
