@@ -146,13 +146,15 @@ class WholeBodyController:
                 shift = np.eye(6)
                 shift[3:, :3] = pin.skew(placement.translation - origin)
                 wrench = shift @ to_sole
+                torsion = to_sole
             else:
                 joint = control.contact_joint[contact.frame]
                 motion, drift = point_jacobian(model, data, joint, contact.point)
                 velocity = motion @ v
                 jacobian_t = motion.T
                 wrench = np.vstack([np.eye(3), pin.skew(data.oMi[joint].act(contact.point) - origin)])
-            blocks.append((jacobian_t, motion, -drift - kd * velocity, wrench))
+                torsion = None
+            blocks.append((jacobian_t, motion, -drift - kd * velocity, wrench, torsion))
         return blocks
 
     def _momentum_task(self, problem: _Problem, v: np.ndarray) -> None:
@@ -202,7 +204,7 @@ class WholeBodyController:
         self._update(q, v, sample)
         nv = model.nv
         blocks = self._contact_blocks(contacts, v)
-        sizes = [J.shape[1] for J, _, _, _ in blocks]
+        sizes = [J.shape[1] for J, *_ in blocks]
         n = nv + sum(sizes)
         problem = _Problem(n, np.zeros((n, n)), np.zeros(n))
         self._momentum_task(problem, v)
@@ -219,7 +221,7 @@ class WholeBodyController:
         equality, inequality = [], []
         jacobian_t = np.zeros((nv, n - nv))
         start = nv
-        for contact, (J_t, motion, rhs, wrench), size in zip(contacts, blocks, sizes):
+        for contact, (J_t, motion, rhs, wrench, torsion), size in zip(contacts, blocks, sizes):
             columns = slice(start, start + size)
             jacobian_t[:, start - nv:start - nv + size] = J_t
             problem.task(motion, rhs, gains.w_contact, slice(0, nv))
@@ -229,6 +231,8 @@ class WholeBodyController:
             problem.task(wrench_rows, planned[:wrench_rows.shape[0]], gains.w_force, columns)
             problem.diagonal(np.zeros(size), gains.w_regularisation, columns)
             inequality.append(self._cone_rows(contact, size, n, start))
+            if torsion is not None and options.sole_torsion > 0.0:
+                inequality.append(self._torsion_rows(contact, torsion, n, start))
             start += size
         M, h = data.M, data.nle
         base = np.hstack([M[:6], -jacobian_t[:6]])
@@ -239,7 +243,7 @@ class WholeBodyController:
         x, status, iterations = self._solve(problem, equality, inequality)
         tau = np.clip(torque @ x + h[6:], -limit, limit)
         forces = {}
-        for contact, (_, _, _, wrench), size, offset in zip(contacts, blocks, sizes, np.cumsum([0] + sizes[:-1])):
+        for contact, (_, _, _, wrench, _), size, offset in zip(contacts, blocks, sizes, np.cumsum([0] + sizes[:-1])):
             value = wrench @ x[nv + offset:nv + offset + size]
             forces[contact.frame] = value if contact.frame in FEET else value[:3]
         return Command(tau=tau, forces=forces, status=status, iterations=iterations)
@@ -258,9 +262,22 @@ class WholeBodyController:
         C = np.zeros((len(rows), n))
         C[:, start:start + size] = rows
         low = np.full(len(C), -INFINITY)
+        high = np.zeros(len(C))
         if contact.load < 1.0:     # the f_n >= 0 rows (-f_n <= 0) also get -f_n >= -cap
             low[FACETS::FACETS + 1] = -contact.load * self.weight / (size // 3)
-        return C, low, np.zeros(len(C))
+        elif contact.frame in HANDS and self.options.hand_press > 0.0:   # a loaded hand presses: f_n >= hand_press
+            high[FACETS::FACETS + 1] = -self.options.hand_press
+        return C, low, high
+
+    def _torsion_rows(self, contact: ActiveContact, to_sole: np.ndarray, n: int, start: int):
+        """Rows |m_n| <= sole_torsion f_n of a sole's moment about its normal at the sole centre
+        (`to_sole`: its corner forces to the wrench there, world axes)."""
+        normal = np.asarray(contact.normal, dtype=float)
+        moment, force = normal @ to_sole[3:], normal @ to_sole[:3]
+        k = self.options.sole_torsion
+        C = np.zeros((2, n))
+        C[:, start:start + to_sole.shape[1]] = np.vstack([moment - k * force, -moment - k * force])
+        return C, np.full(2, -INFINITY), np.zeros(2)
 
     def _solve(self, problem: _Problem, equality, inequality):
         A = np.vstack([rows for rows, _ in equality])

@@ -26,7 +26,9 @@ import pinocchio as pin
 import trimesh
 
 from ..errors import SpecError
-from .shapes import SimShape, simulation_shapes
+from ..sequence import FEET
+from .kinematics import contact_joint
+from .shapes import SimShape, simulation_shapes, sole_boxes
 
 #: Physics step (s). Contacts keep MuJoCo's default time constant (0.02 s), which needs a step of at
 #: most 0.01 s; 1 ms resolves the stiff rotor-inertia dynamics and the controller's 2 ms period.
@@ -220,6 +222,7 @@ def build_model(robot, scene, armature: np.ndarray, mu, default_mu: float, times
     named surface."""
     model = robot.model
     shapes = simulation_shapes(model, robot.collision_model)
+    shapes += sole_boxes(robot, shapes, {foot: contact_joint(model, robot, foot) for foot in FEET})
     root = ET.Element("mujoco", model=f"{robot.name}_{scene.name}")
     ET.SubElement(root, "compiler", angle="radian", meshdir=ASSET_DIR, inertiafromgeom="false", autolimits="true")
     option = ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator="implicitfast", cone="elliptic",
@@ -242,6 +245,6 @@ def build_model(robot, scene, armature: np.ndarray, mu, default_mu: float, times
     ET.indent(root)
     return SimModel(xml=ET.tostring(root, encoding="unicode"), assets=MappingProxyType(assets),
                     joint_names=tuple(actuated), friction=MappingProxyType({**{FLOOR: default_mu}, **friction}),
-                    visual_hull_links=tuple(sorted({s.link for s in shapes if s.source != "collision"})),
+                    visual_hull_links=tuple(sorted({s.link for s in shapes if s.source not in ("collision", "sole patch")})),
                     bodies=("world", *(_body_name(model, j) for j in range(1, model.njoints))),
                     surfaces=MappingProxyType(surface_geoms(scene)))

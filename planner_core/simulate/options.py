@@ -57,6 +57,8 @@ class SimulateOptions:
     search_depth: float = 0.08
     friction_fraction: float = 1.0
     cop_fraction: float = 1.0
+    sole_torsion: float = 0.0
+    hand_press: float = 0.0
     hold_after: float = 0.0
     fall_tilt: float = 0.7
     fall_drop: float = 0.25

@@ -6,6 +6,13 @@ planner_core.robot.collision_geometry), the one geometry the planner, its checks
 share. Token spheres (smaller than TOKEN_SPHERE_RADIUS: G1's feet have four 5 mm spheres at the sole
 corners) are left out where the link has other geometry.
 
+A sole whose link has no box gets one more shape, a thin box at its sole patch (`sole_boxes`):
+MuJoCo collides a convex mesh with a plane at no more than four of its vertices, chosen by its support
+search, not at the corners of its flat bottom (measured on G1's sole hulls, whose flat bottom spans
+the patch's 20.8 x 7.6 cm: contacts at x ±8.3, y ±2.9 cm around its centre, and one to three points
+once the centre of pressure neared an edge). The box's four bottom corners are the patch's, the
+support the planner's and the controller's contact model assume.
+
 Shapes are expressed in the frame of the Pinocchio joint that carries them (`joint`), metres.
 """
 
@@ -23,6 +30,8 @@ from ..errors import SpecError
 
 #: Collision spheres below this radius (m) mark contact points, not a link's shape.
 TOKEN_SPHERE_RADIUS = 0.01
+#: Half thickness (m) of the box added at a sole patch (its bottom face is the patch).
+SOLE_BOX_HALF_HEIGHT = 2.5e-3
 #: Largest vertex count of a convex hull given to the physics engine (its support searches scale with it).
 MAX_HULL_VERTICES = 200
 
@@ -108,3 +117,24 @@ def simulation_shapes(model: pin.Model, collision: pin.GeometryModel) -> tuple[S
         solid = [item for item in items if not _is_token(item)]
         shapes += [_collision_shape(item, link) for item in (solid or items)]
     return tuple(shapes)
+
+
+def sole_boxes(robot, shapes, sole_joints: dict) -> tuple[SimShape, ...]:
+    """Per foot whose sole link (`sole_joints[foot]`, its Pinocchio joint) has no box among `shapes`: a
+    box of the sole patch's half extents (robot.sole_half_extents, the foot's axes in the standing pose)
+    and SOLE_BOX_HALF_HEIGHT, its bottom face on the patch (module docstring)."""
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q0)
+    out = []
+    for foot, joint in sole_joints.items():
+        if any(s.joint == joint and s.kind == "box" for s in shapes):
+            continue
+        foot_frame = data.oMf[robot.frame_ids[foot]]
+        centre = foot_frame.translation + robot.sole_offset[foot] + foot_frame.rotation[:, 2] * SOLE_BOX_HALF_HEIGHT
+        placement = data.oMi[joint].actInv(pin.SE3(foot_frame.rotation, centre))
+        hx, hy = robot.sole_half_extents[foot]
+        link = next((s.link for s in shapes if s.joint == joint), model.names[joint])
+        out.append(SimShape(name=f"{foot}_sole", link=link, joint=int(joint), placement=placement, kind="box",
+                            size=np.array([hx, hy, SOLE_BOX_HALF_HEIGHT]), source="sole patch"))
+    return tuple(out)
