@@ -166,6 +166,7 @@ class ContactSwitch:
     gaps: list
     ramp: float = 0.0
     release: float = 0.05
+    lead: float = 0.0
     phases: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -237,7 +238,8 @@ class ContactSwitch:
             if phase.since is None and not phase.missed and span.t0 - self.window <= t < span.t1:
                 ramp = min(1.0, (t - span.t0 + self.window) / self.window) if self.window > 0 else 1.0
                 push = min(self.depth, self.speed * max(0.0, t - (span.t0 if phase.lost is None else phase.lost)))
-                out[span.frame] = -np.asarray(span.normal) * (ramp * phase.gap + push)
+                lead = self.lead if span.frame in HANDS else 0.0
+                out[span.frame] = -np.asarray(span.normal) * (ramp * (phase.gap + lead) + push)
         return out
 
     def on_time(self, frame: str, t: float) -> Phase | None:

@@ -291,11 +291,14 @@ class WholeBodyController:
             qp.update(problem.H, problem.g, A, b, C, low, high)
             qp.solve()
         if qp is None or qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            # a new problem size, or the warm start failed: solve from scratch
+            # a new problem size, or the warm start failed: solve from scratch, from the minimiser under
+            # the equalities alone (started from zero instead, proxsuite reported G1's crossing primal
+            # infeasible 26 times, where this start solves the same QPs in 7-21 iterations), then warm-start
             qp = self._solvers[key] = proxsuite.proxqp.dense.QP(*key)
             qp.settings.eps_abs = 1e-6
             qp.settings.verbose = False
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             qp.init(problem.H, problem.g, A, b, C, low, high)
             qp.solve()
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         return qp.results.x.copy(), str(qp.results.info.status).rsplit(".", 1)[-1], int(qp.results.info.iter)

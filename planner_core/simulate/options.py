@@ -21,8 +21,8 @@ class Gains:
     posture_kd: float = 20.0
     swing_kp: float = 400.0        # swing soles (position and orientation)
     swing_kd: float = 40.0
-    hand_kp: float = 100.0         # hand points not in contact
-    hand_kd: float = 20.0
+    hand_kp: float = 400.0         # hand points not in contact
+    hand_kd: float = 40.0
     contact_kd: float = 20.0       # contact points brought to rest (1/s)
     w_contact: float = 1e4         # contact points at rest
     w_momentum: float = 10.0
@@ -30,7 +30,7 @@ class Gains:
     w_base: float = 10.0
     w_posture: float = 1.0
     w_swing: float = 100.0
-    w_hand: float = 10.0
+    w_hand: float = 100.0
     w_force: float = 1e-3          # contact wrenches to the plan's (per N² or (N·m)²)
     w_regularisation: float = 1e-6  # accelerations and forces to zero, for a unique solution
 
@@ -55,10 +55,11 @@ class SimulateOptions:
     touchdown_ramp: float = 0.05
     search_speed: float = 0.2
     search_depth: float = 0.08
+    approach_depth: float = 0.01
     friction_fraction: float = 1.0
     cop_fraction: float = 1.0
     sole_torsion: float = 0.0
-    hand_press: float = 0.0
+    hand_press: float = 5.0
     hold_after: float = 0.0
     fall_tilt: float = 0.7
     fall_drop: float = 0.25

@@ -111,7 +111,8 @@ def run_rollout(sim_model: SimModel, robot, reference: Reference, options: Simul
 
     gaps = planned_gaps(model, geoms, reference.contacts, dict(sim_model.surfaces), planned_qpos)
     switch = ContactSwitch(reference, options.touchdown_window, options.search_speed, options.search_depth,
-                           [gap.distance for gap in gaps], options.touchdown_ramp)
+                           [gap.distance for gap in gaps], options.touchdown_ramp,
+                           lead=options.approach_depth)
     mujoco.mj_resetData(model, data)
     data.qpos[:], data.qvel[:] = to_mujoco(reference.plan.q[0], reference.plan.v[0], where, model.nq, model.nv)
     dt = model.opt.timestep
