@@ -20,9 +20,10 @@ from planner_core.scene import load_scene
 from planner_core.simulate import read_rollout, replay, simulate, summarise, write_rollout
 from planner_core.simulate import SimulateOptions
 from planner_core.simulate.controller import ActiveContact, WholeBodyController
-from planner_core.simulate.kinematics import control_model
+from planner_core.simulate.kinematics import contact_joint, control_model
 from planner_core.simulate.model import build_model
 from planner_core.simulate.reference import Sample
+from planner_core.simulate.shapes import simulation_shapes, sole_boxes
 from planner_core.simulate.state import layout, to_mujoco, to_pinocchio
 from workbench.cli import main
 
@@ -159,7 +160,55 @@ def test_touchdown_ramp_caps_the_new_contact_normal_force(robots):
             assert expected - 0.01 * weight < normal["RF"] <= expected + 1e-4 * weight   # the cap binds: half would be 0.5
 
 
+def test_mesh_soles_stand_on_their_patch_corners(robots):
+    """G1's soles are visual hulls, which MuJoCo meets with a plane at no more than four vertices of
+    its choosing; each gets a box at its sole patch, so that standing 1 mm into the floor its contacts
+    span the whole patch (the controller's CoP rectangle). Valkyrie's soles are boxes already and get
+    none."""
+    scene = load_scene("knee_knocker")
+    for name, added in (("g1", 2), ("valkyrie", 0)):
+        robot = robots(name)
+        joints = {foot: contact_joint(robot.model, robot, foot) for foot in ("LF", "RF")}
+        assert len(sole_boxes(robot, simulation_shapes(robot.model, robot.collision_model), joints)) == added
+    robot = robots("g1")
+    sim = build_model(robot, scene, np.full(robot.model.nv - 6, ARMATURE), lambda surface: 0.6, 0.6)
+    model = sim.compile()
+    data, where = mujoco.MjData(model), layout(model, sim.joint_names)
+    q = robot.q0.copy()
+    q[2] -= 1e-3
+    data.qpos[:], data.qvel[:] = to_mujoco(q, np.zeros(robot.model.nv), where, model.nq, model.nv)
+    mujoco.mj_forward(model, data)
+    frames = robot.frame_positions(robot.q0)
+    for foot in ("LF", "RF"):
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, sim.bodies[contact_joint(robot.model, robot, foot)])
+        points = np.array([data.contact.pos[i] for i in range(data.ncon) if body in model.geom_bodyid[data.contact.geom[i]]])
+        centre, half = frames[foot] + robot.sole_offset[foot], robot.sole_half_extents[foot]
+        assert np.allclose(points[:, :2].min(axis=0), centre[:2] - half, atol=1e-3), foot
+        assert np.allclose(points[:, :2].max(axis=0), centre[:2] + half, atol=1e-3), foot
+
+
+def test_loaded_hand_presses_on_its_surface(robots):
+    """A loaded hand in contact pushes with at least hand_press: set 10 N above what the QP chooses
+    without it (the plan's hand force zero), the bound binds."""
+    robot = robots("g1")
+    control = control_model(robot, np.full(robot.model.nv - 6, ARMATURE), 1.0)
+    nv = robot.model.nv
+    sample = Sample(0.0, robot.q0, np.zeros(nv), np.zeros(nv), np.zeros(nv - 6),
+                    {f: np.zeros(6) for f in ("LF", "RF", "LH", "RH")})
+    up, side = np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
+    contacts = [ActiveContact("LF", up, 0.6), ActiveContact("RF", up, 0.6), ActiveContact("LH", side, 0.6, np.zeros(3))]
+    normal = []
+    for press in (0.0, None):
+        press = normal[0] + 10.0 if press is None else press
+        controller = WholeBodyController(control, robot.torque_limit, SimulateOptions(hand_press=press))
+        command = controller.command(robot.q0, np.zeros(nv), sample, contacts, {})
+        assert command.status == "PROXQP_SOLVED"
+        normal.append(float(command.forces["LH"] @ side))
+    assert normal[0] >= -1e-6 and normal[1] >= normal[0] + 10.0 - 1e-4
+
+
 @pytest.mark.parametrize("field, value", [("touchdown_window", -0.1), ("touchdown_ramp", -0.01), ("hold_after", -1.0),
+                                          ("approach_depth", -0.01), ("hand_press", -1.0),
                                           ("cop_fraction", 1.2), ("friction_fraction", 0.0), ("control_period", 0.01)])
 def test_bad_simulate_options_name_their_field(field, value):
     with pytest.raises(SpecError, match=f"SimulateOptions: {field}:"):

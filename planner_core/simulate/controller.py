@@ -4,7 +4,8 @@ Unknowns x = [a (nv), contact forces]: a sole in contact carries a 3-D force at 
 corner points (so its centre of pressure stays within the corners' rectangle), a hand a 3-D force
 at the point where it touched. Subject to the floating-base rows of the dynamics M a + h = J_c^T f
 (the base is unactuated), every force in
-its friction cone (8-facet inner pyramid at friction_fraction μ, normal force ≥ 0), and the joint
+its friction cone (8-facet inner pyramid at friction_fraction μ, normal force ≥ 0, a loaded hand's
+≥ options.hand_press), and the joint
 torques τ = M_j a + h_j - J_cj^T f within the limits. It minimises, weighted (options.Gains):
 the contacts at rest (J_c a + J̇_c v = -contact_kd v_c: a task of high weight rather than a
 constraint, so that the QP stays feasible when the torque limits cannot hold a contact, e.g. G1's
@@ -146,15 +147,13 @@ class WholeBodyController:
                 shift = np.eye(6)
                 shift[3:, :3] = pin.skew(placement.translation - origin)
                 wrench = shift @ to_sole
-                torsion = to_sole
             else:
                 joint = control.contact_joint[contact.frame]
                 motion, drift = point_jacobian(model, data, joint, contact.point)
                 velocity = motion @ v
                 jacobian_t = motion.T
                 wrench = np.vstack([np.eye(3), pin.skew(data.oMi[joint].act(contact.point) - origin)])
-                torsion = None
-            blocks.append((jacobian_t, motion, -drift - kd * velocity, wrench, torsion))
+            blocks.append((jacobian_t, motion, -drift - kd * velocity, wrench))
         return blocks
 
     def _momentum_task(self, problem: _Problem, v: np.ndarray) -> None:
@@ -221,7 +220,7 @@ class WholeBodyController:
         equality, inequality = [], []
         jacobian_t = np.zeros((nv, n - nv))
         start = nv
-        for contact, (J_t, motion, rhs, wrench, torsion), size in zip(contacts, blocks, sizes):
+        for contact, (J_t, motion, rhs, wrench), size in zip(contacts, blocks, sizes):
             columns = slice(start, start + size)
             jacobian_t[:, start - nv:start - nv + size] = J_t
             problem.task(motion, rhs, gains.w_contact, slice(0, nv))
@@ -231,8 +230,6 @@ class WholeBodyController:
             problem.task(wrench_rows, planned[:wrench_rows.shape[0]], gains.w_force, columns)
             problem.diagonal(np.zeros(size), gains.w_regularisation, columns)
             inequality.append(self._cone_rows(contact, size, n, start))
-            if torsion is not None and options.sole_torsion > 0.0:
-                inequality.append(self._torsion_rows(contact, torsion, n, start))
             start += size
         M, h = data.M, data.nle
         base = np.hstack([M[:6], -jacobian_t[:6]])
@@ -243,7 +240,7 @@ class WholeBodyController:
         x, status, iterations = self._solve(problem, equality, inequality)
         tau = np.clip(torque @ x + h[6:], -limit, limit)
         forces = {}
-        for contact, (_, _, _, wrench, _), size, offset in zip(contacts, blocks, sizes, np.cumsum([0] + sizes[:-1])):
+        for contact, (_, _, _, wrench), size, offset in zip(contacts, blocks, sizes, np.cumsum([0] + sizes[:-1])):
             value = wrench @ x[nv + offset:nv + offset + size]
             forces[contact.frame] = value if contact.frame in FEET else value[:3]
         return Command(tau=tau, forces=forces, status=status, iterations=iterations)
@@ -268,16 +265,6 @@ class WholeBodyController:
         elif contact.frame in HANDS and self.options.hand_press > 0.0:   # a loaded hand presses: f_n >= hand_press
             high[FACETS::FACETS + 1] = -self.options.hand_press
         return C, low, high
-
-    def _torsion_rows(self, contact: ActiveContact, to_sole: np.ndarray, n: int, start: int):
-        """Rows |m_n| <= sole_torsion f_n of a sole's moment about its normal at the sole centre
-        (`to_sole`: its corner forces to the wrench there, world axes)."""
-        normal = np.asarray(contact.normal, dtype=float)
-        moment, force = normal @ to_sole[3:], normal @ to_sole[:3]
-        k = self.options.sole_torsion
-        C = np.zeros((2, n))
-        C[:, start:start + to_sole.shape[1]] = np.vstack([moment - k * force, -moment - k * force])
-        return C, np.full(2, -INFINITY), np.zeros(2)
 
     def _solve(self, problem: _Problem, equality, inequality):
         A = np.vstack([rows for rows, _ in equality])

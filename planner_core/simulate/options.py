@@ -43,7 +43,11 @@ class SimulateOptions:
     missed and reported). touchdown_ramp: over this many seconds after a touchdown, the new contact's
     normal force is capped at a share of the robot's weight rising from 0 to 1. search_speed,
     search_depth: after the planned start, a frame that has not touched yet moves on into its
-    surface at this speed (m/s), up to this depth (m). friction_fraction: the controller keeps
+    surface at this speed (m/s), up to this depth (m). approach_depth: a hand's target reaches this far
+    (m) past its surface at the planned touchdown (it meets the surface on time rather than lagging
+    behind the plan's last approach). hand_press: once loaded (after its touchdown ramp), a hand in
+    contact pushes on its surface with at least this normal force (N), so that where the plan's
+    hand force fades the hand stays on the surface. friction_fraction: the controller keeps
     tangential forces within this fraction of μ (the physics uses μ). cop_fraction: corner points
     of a sole's force model, as a fraction of its half extents (docs/simulate.md: why 1).
     hold_after: seconds simulated after the plan's end, holding its last sample. fall_tilt: torso tilt
@@ -58,7 +62,6 @@ class SimulateOptions:
     approach_depth: float = 0.01
     friction_fraction: float = 1.0
     cop_fraction: float = 1.0
-    sole_torsion: float = 0.0
     hand_press: float = 5.0
     hold_after: float = 0.0
     fall_tilt: float = 0.7
@@ -72,6 +75,7 @@ class SimulateOptions:
             raise SpecError("SimulateOptions", "friction_fraction", "must be in (0, 1]")
         if not 0.0 < self.cop_fraction <= 1.0:
             raise SpecError("SimulateOptions", "cop_fraction", "must be in (0, 1]")
-        for name in ("touchdown_window", "touchdown_ramp", "hold_after"):
+        for name, unit in (("touchdown_window", "s"), ("touchdown_ramp", "s"), ("hold_after", "s"),
+                           ("approach_depth", "m"), ("hand_press", "N")):
             if getattr(self, name) < 0.0:
-                raise SpecError("SimulateOptions", name, "must be non-negative (s)")
+                raise SpecError("SimulateOptions", name, f"must be non-negative ({unit})")
