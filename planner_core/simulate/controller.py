@@ -4,7 +4,8 @@ Unknowns x = [a (nv), contact forces]: a sole in contact carries a 3-D force at 
 corner points (so its centre of pressure stays within the corners' rectangle), a hand a 3-D force
 at the point where it touched. Subject to the floating-base rows of the dynamics M a + h = J_c^T f
 (the base is unactuated), every force in
-its friction cone (8-facet inner pyramid at friction_fraction μ, normal force ≥ 0), and the joint
+its friction cone (8-facet inner pyramid at friction_fraction μ, normal force ≥ 0, a loaded hand's
+≥ options.hand_press), and the joint
 torques τ = M_j a + h_j - J_cj^T f within the limits. It minimises, weighted (options.Gains):
 the contacts at rest (J_c a + J̇_c v = -contact_kd v_c: a task of high weight rather than a
 constraint, so that the QP stays feasible when the torque limits cannot hold a contact, e.g. G1's
@@ -202,7 +203,7 @@ class WholeBodyController:
         self._update(q, v, sample)
         nv = model.nv
         blocks = self._contact_blocks(contacts, v)
-        sizes = [J.shape[1] for J, _, _, _ in blocks]
+        sizes = [J.shape[1] for J, *_ in blocks]
         n = nv + sum(sizes)
         problem = _Problem(n, np.zeros((n, n)), np.zeros(n))
         self._momentum_task(problem, v)
@@ -258,9 +259,12 @@ class WholeBodyController:
         C = np.zeros((len(rows), n))
         C[:, start:start + size] = rows
         low = np.full(len(C), -INFINITY)
+        high = np.zeros(len(C))
         if contact.load < 1.0:     # the f_n >= 0 rows (-f_n <= 0) also get -f_n >= -cap
             low[FACETS::FACETS + 1] = -contact.load * self.weight / (size // 3)
-        return C, low, np.zeros(len(C))
+        elif contact.frame in HANDS and self.options.hand_press > 0.0:   # a loaded hand presses: f_n >= hand_press
+            high[FACETS::FACETS + 1] = -self.options.hand_press
+        return C, low, high
 
     def _solve(self, problem: _Problem, equality, inequality):
         A = np.vstack([rows for rows, _ in equality])
@@ -274,11 +278,14 @@ class WholeBodyController:
             qp.update(problem.H, problem.g, A, b, C, low, high)
             qp.solve()
         if qp is None or qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            # a new problem size, or the warm start failed: solve from scratch
+            # a new problem size, or the warm start failed: solve from scratch, from the minimiser under
+            # the equalities alone (started from zero instead, proxsuite reported G1's crossing primal
+            # infeasible 26 times, where this start solves the same QPs in 7-21 iterations), then warm-start
             qp = self._solvers[key] = proxsuite.proxqp.dense.QP(*key)
             qp.settings.eps_abs = 1e-6
             qp.settings.verbose = False
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             qp.init(problem.H, problem.g, A, b, C, low, high)
             qp.solve()
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         return qp.results.x.copy(), str(qp.results.info.status).rsplit(".", 1)[-1], int(qp.results.info.iter)
