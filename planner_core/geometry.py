@@ -32,11 +32,15 @@ def normalize_halfspaces(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.n
     return A / norms[:, None], b / norms
 
 
+#: Largest inscribed-ball radius (m) chebyshev_ball reports: an unbounded set gets this one.
+CHEBYSHEV_CAP = 1e3
+
+
 def chebyshev_ball(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
     """Centre and radius of the largest ball inside `A x <= b` (radius < 0: the set is empty).
 
-    One LP (HiGHS): maximise r subject to a_i·x + r ||a_i|| <= b_i. The radius is capped at 1e3 m
-    so that unbounded sets still return a finite answer.
+    One LP (HiGHS): maximise r subject to a_i·x + r ||a_i|| <= b_i. The radius is capped at
+    CHEBYSHEV_CAP so that unbounded sets still return a finite answer.
     """
     dim = A.shape[1]
     norms = np.linalg.norm(A, axis=1)
@@ -46,7 +50,7 @@ def chebyshev_ball(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
         cost,
         A_ub=np.hstack([A, norms[:, None]]),
         b_ub=b,
-        bounds=[(None, None)] * dim + [(None, 1e3)],
+        bounds=[(None, None)] * dim + [(None, CHEBYSHEV_CAP)],
         method="highs",
     )
     if result.status != 0:
@@ -150,8 +154,15 @@ class Polytope:
         return vertices, outward_faces(vertices, hull).astype(np.int32)
 
     def inflated(self, margin: float) -> "Polytope":
-        """Every face pushed out by `margin` (m): a superset of the Minkowski sum with a ball."""
-        return Polytope(self.A, self.b + margin)
+        """Every face pushed out by `margin` (m): a superset of the Minkowski sum with a ball. Its
+        largest inscribed ball, when this one's is known, is that ball grown by `margin` (the rows
+        have unit norm, so the same centre is optimal), not another LP."""
+        grown = Polytope(self.A, self.b + margin)
+        if "chebyshev" in self.__dict__:
+            centre, radius = self.chebyshev
+            if radius > -np.inf:
+                object.__setattr__(grown, "chebyshev", (centre, min(radius + margin, CHEBYSHEV_CAP)))
+        return grown
 
     def intersection(self, other: "Polytope") -> "Polytope":
         return Polytope(np.vstack([self.A, other.A]), np.concatenate([self.b, other.b]))

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import SpecError
-from .geometry import Polytope, chebyshev_ball, frozen_array
+from .geometry import Polytope, frozen_array
 from .spec import Fields, read_bytes, read_toml, shown
 
 OBSTACLE_KINDS = ("box", "polytope", "mesh")
@@ -211,7 +211,7 @@ def read_obstacle(fields: Fields, base: Path) -> Obstacle:
         polytope = Polytope.from_vertices(vertices)
     except ValueError as error:
         raise fields.error(field, f"obstacle {name!r}: {error}") from None
-    _, radius = chebyshev_ball(polytope.A, polytope.b)
+    _, radius = polytope.chebyshev
     if not 2 * radius >= MIN_OBSTACLE_THICKNESS:
         raise fields.error(field, f"obstacle {name!r} is {1e3 * max(2 * radius, 0.0):.2g} mm thick, "
                                   f"thinner than {1e3 * MIN_OBSTACLE_THICKNESS:g} mm")

@@ -319,3 +319,12 @@ def test_quat_wxyz_from_xyzw_on_named_rotations():
     assert np.allclose(quat_wxyz_from_xyzw([0.0, 0.0, half, half]), [half, 0.0, 0.0, half], atol=0)
     with pytest.raises(ValueError):
         quat_wxyz_from_xyzw([0.0, 0.0, 1.0])
+
+
+def test_an_inflated_polytope_knows_its_inscribed_ball_without_another_lp():
+    wedge = Polytope.from_vertices([[0, 0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 0.5], [2, 0, 0.5], [0, 1, 0.5]])
+    for margin in (0.0, 0.03, 0.4, -0.05):
+        carried = wedge.chebyshev and wedge.inflated(margin).chebyshev
+        centre, radius = chebyshev_ball(wedge.A, wedge.b + margin)
+        assert abs(carried[1] - radius) < 1e-9
+        assert np.all(wedge.A @ carried[0] + carried[1] <= wedge.b + margin + 1e-9)   # the carried ball fits
