@@ -175,7 +175,7 @@ def test_dynamics_summary_is_short_and_an_edit_keeps_stale_results_out_of_the_ex
             wait_until(lambda: wb.session.generation > generation, 10.0, "the edit to reach the server")
             wb.session.wait_for(wb.session.generation, 30.0)
             page.get_by_text("stale").first.wait_for(timeout=10_000)
-            pick_tab(page, "Export")
+            pick_tab(page, "Files")
             page.get_by_text("kinematic plan only").first.wait_for(timeout=10_000)
             page.get_by_role("button", name="Download plan JSON").dispatch_event("click")
             link = page.locator("a[download$='.plan.json']").last   # viser's notification holds the file's link
@@ -190,6 +190,44 @@ def test_dynamics_summary_is_short_and_an_edit_keeps_stale_results_out_of_the_ex
         finally:
             browser.close()
             wb.dynamics.target = "dynamic_standin:slow_plan"
+
+
+def folder_open(page, label: str) -> bool | None:
+    """Whether the folder headed `label` shows its inputs (its collapse region is not aria-hidden);
+    None when no such folder is on the page."""
+    return page.evaluate("""(label) => {
+      const head = [...document.querySelectorAll('div')].find(d => d.firstChild && d.firstChild.nodeType === 3
+                                                             && d.firstChild.textContent.trim() === label);
+      return head ? head.nextElementSibling.getAttribute('aria-hidden') === 'false' : null;
+    }""", label)
+
+
+def test_tabs_fit_one_row_and_picking_a_segment_opens_its_moving_frames(served):
+    """In a 1400 x 900 window every tab of the control panel sits on one row; picking segment 4 in
+    the Segment menu opens the folders of T, RF and RK (the frames it moves) and closes the others."""
+    from planner_core.frames import FRAMES
+
+    wb, running, playwright = served
+    wb.editor.segment_dropdown.value = "1"
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(running.url)
+            page.get_by_text("plan ok").first.wait_for(timeout=60_000)
+            rows = page.evaluate("() => new Set([...document.querySelectorAll('[role=tab]')].map(t => Math.round(t.getBoundingClientRect().top))).size")
+            assert page.get_by_role("tab").count() == 6 and rows == 1, f"{rows} rows of tabs"
+            assert {f: folder_open(page, f"Frame {f}") for f in FRAMES} == {f: f in ("T", "LH") for f in FRAMES}
+            # Playwright's own clicks wait for frames that software WebGL draws slowly: dispatch them
+            page.get_by_label("Segment").dispatch_event("click")
+            page.get_by_role("option", name="4", exact=True).dispatch_event("click")
+            wait_until(lambda: wb.editor.segment == 3, 10.0, "the pick to reach the server")
+            wanted = {f: f in ("T", "RF", "RK") for f in FRAMES}
+            wait_until(lambda: {f: folder_open(page, f"Frame {f}") for f in FRAMES} == wanted, 10.0,
+                       "the folders of segment 4's frames to open")
+        finally:
+            browser.close()
+            wb.editor.segment_dropdown.value = "1"
 
 
 def plan_sequence_table(wb) -> dict:

@@ -180,6 +180,39 @@ def test_picking_a_segment_shows_it_and_gizmos_are_grabbable(workbench):
     wb.editor.segment_dropdown.value = "1"
 
 
+def gui_folders(wb) -> dict[str, list]:
+    """The live folders of the server's GUI by label (what a connecting browser is sent)."""
+    folders: dict[str, list] = {}
+    for handle in wb.server.gui._container_handle_from_uuid.values():
+        if isinstance(handle, viser.GuiFolderHandle) and not handle._impl.removed:
+            folders.setdefault(handle.label, []).append(handle)
+    return folders
+
+
+def test_picking_a_segment_opens_the_folders_of_its_moving_frames(workbench):
+    """The folders of the frames given a target in the picked segment open, the others close; every
+    folder stays at its place (order) and its new inputs edit the sequence."""
+    wb = workbench
+    wb.editor.segment_dropdown.value = "1"
+    orders = {f: wb.editor.folders[f].order for f in FRAMES}
+    old_target = wb.editor.targets["RF"]
+    wb.editor.segment_dropdown.value = "4"        # T, RF, RK move
+    expanded = {f for f in FRAMES if wb.editor.folders[f]._impl.props.expand_by_default}
+    assert expanded == {"T", "RF", "RK"}
+    assert {f: wb.editor.folders[f].order for f in FRAMES} == orders
+    assert old_target._impl.removed and not wb.editor.targets["RF"]._impl.removed
+    live = gui_folders(wb)
+    assert all(len(live[f"Frame {f}"]) == 1 for f in FRAMES)      # no folder left behind twice
+    assert wb.editor.targets["RF"] in live["Frame RF"][0]._children.values()
+    moved = np.array(wb.editor.targets["RF"].value) + [0.0, 0.02, 0.0]
+    wb.editor.targets["RF"].value = tuple(moved)           # the new field edits segment 4's target
+    assert np.allclose(wb.session.sequence.segments[3].motion["RF"], moved)
+    wb.editor.targets["RF"].value = tuple(moved - [0.0, 0.02, 0.0])
+    settle(wb)
+    wb.editor.segment_dropdown.value = "1"
+    assert {f for f in FRAMES if wb.editor.folders[f]._impl.props.expand_by_default} == {"LH", "T"}
+
+
 def test_messages_number_segments_from_one_with_the_field_path():
     from planner_core.errors import InfeasibleError, SpecError, Violation
 

@@ -41,6 +41,8 @@ EXPORT_NOTE_KINEMATIC = "Plan JSON: the kinematic plan (no dynamic result yet)."
 EXPORT_NOTE_BOTH = "Plan JSON: the kinematic plan and its dynamic result."
 EXPORT_NOTE_STALE = ("Plan JSON: the kinematic plan only. The dynamic result is **stale** (the sequence changed "
                      "since it was solved) and is left out: re-run dynamics to export both.")
+#: viser's widest control panel (24 em): the six tabs fit one row in it (tests/test_browser.py).
+CONTROL_WIDTH = "large"
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
@@ -67,6 +69,7 @@ class Workbench:
         self.view.set_robot(session.robot)
         self.reach = self._reach()
         gui = server.gui
+        gui.configure_theme(control_width=CONTROL_WIDTH)
         self.status = gui.add_markdown("Planning…")
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs, workspace or Workspace.at())
@@ -89,7 +92,7 @@ class Workbench:
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
             self.dynamics = DynamicsPanel(self, dynamic_target, self.on_dynamic_result)
-        with tabs.add_tab("Export"):
+        with self.editor.files_tab, gui.add_folder("Export"):   # downloads sit with the other files
             self.export_note = gui.add_markdown(EXPORT_NOTE_KINEMATIC)
             self.json_button = gui.add_button("Download plan JSON", icon="download")
             self.json_button.on_click(lambda event: self.on_download_json(event))

@@ -37,12 +37,17 @@ def segment_label(index: int, flagged: bool = False) -> str:
     return f"{index + 1}" + (" ⚠" if flagged else "")
 
 
+def moving_frames(segment) -> set[str]:
+    """The frames given a target (or an automatic foothold) in `segment`: their folders open."""
+    return set(segment.motion)
+
+
 def folder_label(frame: str, flagged: bool = False) -> str:
     return f"Frame {frame}" + (" ⚠" if flagged else "")
 
 
 class Editor:
-    """The Sequence and Seeds tabs (and the Files tab's panel)."""
+    """The Sequence and Seeds tabs (and the Files tab's panel; the workbench adds its Export folder)."""
 
     def __init__(self, wb: PanelHost, tabs, workspace: Workspace):
         self.wb = wb
@@ -56,7 +61,7 @@ class Editor:
         self.gizmos: dict[str, object] = {}
         self.seed_gizmos: dict[int, object] = {}
         gui = self.server.gui
-        with tabs.add_tab("Sequence"):
+        with tabs.add_tab("Sequence") as self.sequence_tab:
             gui.add_markdown(frame_legend())
             self.segment_dropdown = gui.add_dropdown("Segment", options=["1"], initial_value="1")
             self.segment_dropdown.on_update(lambda _: self.on_segment_selected())
@@ -72,19 +77,10 @@ class Editor:
             self.down_button.on_click(lambda _: self.on_move_segment(1))
             self.duration = gui.add_number("Duration (s)", 1.0, min=0.1, max=60.0, step=0.1)
             self.duration.on_update(lambda _: self.on_duration())
-            self.roles, self.targets, self.use_normals, self.normals, self.folders = {}, {}, {}, {}, {}
-            for frame in FRAMES:
-                self.folders[frame] = gui.add_folder(folder_label(frame), expand_by_default=frame in ("T", "LH"))
-                with self.folders[frame]:
-                    options = ["fixed", "motion", "free"] + ([AUTO] if frame in FOOT_OF else [])
-                    self.roles[frame] = gui.add_dropdown("Role", options=options, initial_value="fixed")
-                    self.roles[frame].on_update(lambda _, f=frame: self.on_role(f))
-                    self.targets[frame] = gui.add_vector3("Target (m)", (0.0, 0.0, 0.0), step=TARGET_STEP_M)
-                    self.targets[frame].on_update(lambda _, f=frame: self.on_target(f))
-                    self.use_normals[frame] = gui.add_checkbox("Approach normal", False)
-                    self.use_normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
-                    self.normals[frame] = gui.add_vector3("Normal", (0.0, 0.0, 1.0), step=0.1)
-                    self.normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
+        self.roles, self.targets, self.use_normals, self.normals, self.folders = {}, {}, {}, {}, {}
+        opened = moving_frames(self.session.sequence.segments[0])
+        for frame in FRAMES:
+            self._add_frame_folder(frame, frame in opened)
         with tabs.add_tab("Seeds"):
             self.seed_dropdown = gui.add_dropdown("Seed", options=["none"], initial_value="none")
             self.seed_dropdown.on_update(lambda _: self.on_seed_selected())
@@ -95,9 +91,38 @@ class Editor:
             self.delete_seed_button = gui.add_button("Delete seed", icon="trash", color="red")
             self.delete_seed_button.on_click(lambda _: self.on_delete_seed())
             self.seed_status = gui.add_markdown("No extra seeds.")
-        with tabs.add_tab("Files"):
+        with tabs.add_tab("Files") as self.files_tab:
             self.files = FilesPanel(wb, workspace, self.reset_selection)
         self.sync()
+
+    def _add_frame_folder(self, frame: str, expanded: bool, order: float | None = None) -> None:
+        """Frame `frame`'s folder (role, target, approach normal) in the Sequence tab, at `order`
+        (None: after what is there). Its handles replace any earlier ones in the editor's dicts."""
+        gui = self.server.gui
+        with self.sequence_tab:
+            self.folders[frame] = gui.add_folder(folder_label(frame, frame in self.flagged_frames), order=order,
+                                                 expand_by_default=expanded)
+        with self.folders[frame]:
+            options = ["fixed", "motion", "free"] + ([AUTO] if frame in FOOT_OF else [])
+            self.roles[frame] = gui.add_dropdown("Role", options=options, initial_value="fixed")
+            self.roles[frame].on_update(lambda _, f=frame: self.on_role(f))
+            self.targets[frame] = gui.add_vector3("Target (m)", (0.0, 0.0, 0.0), step=TARGET_STEP_M)
+            self.targets[frame].on_update(lambda _, f=frame: self.on_target(f))
+            self.use_normals[frame] = gui.add_checkbox("Approach normal", False)
+            self.use_normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
+            self.normals[frame] = gui.add_vector3("Normal", (0.0, 0.0, 1.0), step=0.1)
+            self.normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
+
+    def open_folders(self, frames: set[str]) -> None:
+        """Open the folders of `frames` and close the others. viser 1.1.1's client reads a folder's
+        `expand_by_default` only when it mounts the folder (a later prop update changes nothing), so
+        each folder is removed and made again, with its inputs, at its old place (`order`)."""
+        with self.lock, self.server.atomic():
+            for frame in FRAMES:
+                order = self.folders[frame].order
+                self.folders[frame].remove()      # and its inputs
+                self._add_frame_folder(frame, frame in frames, order)
+            self.sync()
 
     # -- helpers ------------------------------------------------------------------------------
     @property
@@ -236,7 +261,7 @@ class Editor:
     def on_segment_selected(self) -> None:
         with self.lock:
             self.segment = self.segment_dropdown.options.index(self.segment_dropdown.value)
-            self.sync()
+            self.open_folders(moving_frames(self.session.sequence.segments[self.segment]))
         times = self.session.sequence.times     # show the segment: the time cursor at its middle
         self.wb.seek(0.5 * float(times[self.segment] + times[self.segment + 1]))
 
