@@ -132,6 +132,28 @@ def test_target_edit_replans_and_redraws(workbench):
     assert np.allclose(wb.editor.gizmos["LH"].position, target + [0, 0, 0.04])
 
 
+def test_polyline_follows_the_trajectory_and_a_redraw_keeps_its_nodes(workbench):
+    """The drawn polyline lies on the planned curve (every piece sampled from its start to its end);
+    re-drawing moves the existing nodes instead of adding new ones."""
+    from workbench.scene_view import trajectory_polyline
+
+    wb = workbench
+    plan = wb.session.result.plan
+    for frame, trajectory in plan.trajectories.items():
+        points = trajectory_polyline(trajectory)
+        times = np.concatenate([np.linspace(p.t0, p.t1, max(2, int(np.ceil(40 * p.duration)) + 1))[(k > 0):]
+                                for k, p in enumerate(trajectory.pieces)])
+        assert np.allclose(points, trajectory.position(times), atol=1e-9), frame
+        assert np.allclose(points[-1], trajectory.position([plan.duration])[0], atol=1e-9)
+    handles = dict(wb.view.trajectory_handles)
+    wb.view.highlight_error({"LH"})
+    assert wb.view.trajectory_handles["LH"].thickness > wb.view.trajectory_handles["T"].thickness
+    assert tuple(wb.view.trajectory_handles["LH"].colors) == (220, 30, 30)
+    wb.view.draw_plan(plan, wb.session.sequence)
+    assert wb.view.trajectory_handles == handles and not wb.view.highlighted_frames
+    assert tuple(wb.view.trajectory_handles["LH"].colors) != (220, 30, 30)
+
+
 def test_gizmo_drag_replans(workbench):
     wb = workbench
     wb.editor.segment_dropdown.value = "1"

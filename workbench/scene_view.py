@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import viser
 
+from planner_core.bezier import bernstein
 from planner_core.frames import FRAMES
 from planner_core.geometry import quat_wxyz_from_xyzw
 from planner_core.kinematic import KinematicPlan
@@ -50,6 +52,40 @@ def dashed_segments(start: np.ndarray, goal: np.ndarray, dash: float = 0.05) -> 
     count = max(1, int(np.linalg.norm(goal - start) / (2 * dash)))
     s = np.linspace(0.0, 1.0, 2 * count + 1)[:-1].reshape(-1, 2)
     return (start + s[..., None] * (goal - start)).astype(np.float32)
+
+
+LINE_M, HIGHLIGHT_LINE_M = 0.006, 0.014   # trajectory polyline thickness (world m)
+
+
+def trajectory_color(frame: str, highlighted: bool) -> tuple:
+    return ERROR_COLOR if highlighted else FRAME_COLORS[frame]
+
+
+def trajectory_thickness(highlighted: bool) -> float:
+    return HIGHLIGHT_LINE_M if highlighted else LINE_M
+
+
+def trajectory_key(trajectory) -> tuple:
+    """What a frame's drawing depends on: its pieces' times, regions and control points."""
+    return tuple((p.t0, p.t1, p.region, p.control_points.tobytes()) for p in trajectory.pieces)
+
+
+@lru_cache(maxsize=32)
+def _sample_basis(degree: int, count: int) -> np.ndarray:
+    basis = bernstein(degree, np.linspace(0.0, 1.0, count))
+    basis.setflags(write=False)
+    return basis
+
+
+def trajectory_polyline(trajectory, samples_per_second: float = SAMPLES_PER_SECOND) -> np.ndarray:
+    """(n, 3) points along the trajectory, each piece sampled evenly from its start to its end (one
+    cached basis matrix per degree and count: no per-sample piece lookup)."""
+    chunks = []
+    for k, piece in enumerate(trajectory.pieces):
+        count = max(2, int(np.ceil(samples_per_second * piece.duration)) + 1)
+        points = _sample_basis(len(piece.control_points) - 1, count) @ piece.control_points
+        chunks.append(points if k == 0 else points[1:])   # a piece starts where the last ended
+    return np.concatenate(chunks)
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:
@@ -160,6 +196,7 @@ class SceneView:
     robot_view: RobotView | None = None
     regions: RegionView = None      # made in __post_init__
     trajectory_handles: dict[str, object] = field(default_factory=dict)
+    trajectory_keys: dict[str, tuple] = field(default_factory=dict)   # what each drawn polyline shows
     knot_handles: dict[str, object] = field(default_factory=dict)
     marker_handles: dict[str, object] = field(default_factory=dict)
     seed_handles: dict[int, object] = field(default_factory=dict)
@@ -208,41 +245,65 @@ class SceneView:
 
     # -- plan ---------------------------------------------------------------------------------
     def draw_plan(self, plan: KinematicPlan, sequence: MotionSequence, highlight: set[str] = frozenset()) -> None:
-        """Regions per frame, trajectories, region-change knots and targets of `plan`."""
+        """Regions per frame, trajectories, region-change knots and targets of `plan`. A warm re-plan
+        changes some frames only: an unchanged trajectory sends nothing, a changed one updates its
+        nodes' points (no new nodes)."""
         import time
 
         server = self.server
         with self.lock, server.atomic():
             self.plan = plan
             self.regions.draw(plan)
+            duration = plan.duration
             for frame in FRAMES:
-                color = FRAME_COLORS[frame]
-                trajectory = plan.trajectories[frame]
-                count = max(2, int(SAMPLES_PER_SECOND * plan.duration) + 1)
-                points = trajectory.position(np.linspace(0.0, plan.duration, count))
-                line_color = ERROR_COLOR if frame in highlight else color
-                self.trajectory_handles[frame] = server.scene.add_line_segments(
-                    f"/trajectories/{frame}", polyline_segments(points), colors=line_color, thickness=0.006 if frame not in highlight else 0.014
-                )
-                knots = [piece.t0 for previous, piece in zip(trajectory.pieces, trajectory.pieces[1:]) if piece.region != previous.region]
-                if knots:
-                    self.knot_handles[frame] = server.scene.add_point_cloud(
-                        f"/knots/{frame}", trajectory.position(knots).astype(np.float32), colors=color,
-                        point_size=0.035, point_shape="diamond",
-                    )
-                elif frame in self.knot_handles:
-                    self.knot_handles.pop(frame).remove()
+                self._draw_trajectory(frame, plan.trajectories[frame], duration)
+            self._style_trajectories(set(highlight))
             self._draw_targets(plan, sequence, highlight)
             self._draw_auto_seeds(plan)
-            self.highlighted_frames = set(highlight)
             self.draw_count += 1
             self.last_draw_at = time.perf_counter()
+
+    def _draw_trajectory(self, frame: str, trajectory, duration: float) -> None:
+        """The frame's polyline and its region-change knots, if the trajectory changed."""
+        key = (duration, trajectory_key(trajectory))
+        if self.trajectory_keys.get(frame) == key:
+            return
+        self.trajectory_keys[frame] = key
+        segments = polyline_segments(trajectory_polyline(trajectory)).astype(np.float32)
+        handle = self.trajectory_handles.get(frame)
+        if handle is not None and handle.points.shape == segments.shape:
+            handle.points = segments
+        else:
+            highlighted = frame in self.highlighted_frames
+            self.trajectory_handles[frame] = self.server.scene.add_line_segments(
+                f"/trajectories/{frame}", segments, colors=trajectory_color(frame, highlighted),
+                thickness=trajectory_thickness(highlighted))
+        knots = [piece.t0 for previous, piece in zip(trajectory.pieces, trajectory.pieces[1:]) if piece.region != previous.region]
+        points = trajectory.position(knots).astype(np.float32) if knots else None
+        handle = self.knot_handles.get(frame)
+        if points is None:
+            if handle is not None:
+                self.knot_handles.pop(frame).remove()
+        elif handle is not None and handle.points.shape == points.shape:
+            handle.points = points
+        else:
+            self.knot_handles[frame] = self.server.scene.add_point_cloud(
+                f"/knots/{frame}", points, colors=FRAME_COLORS[frame], point_size=0.035, point_shape="diamond")
+
+    def _style_trajectories(self, highlight: set[str]) -> None:
+        """Red and thicker for the named frames, their own colour for the others (only changes sent)."""
+        for frame, handle in self.trajectory_handles.items():
+            highlighted = frame in highlight
+            if highlighted != (frame in self.highlighted_frames) or handle.thickness != trajectory_thickness(highlighted):
+                handle.colors = np.asarray(trajectory_color(frame, highlighted), dtype=np.uint8)
+                handle.thickness = trajectory_thickness(highlighted)
+        self.highlighted_frames = set(highlight)
 
     def _draw_auto_seeds(self, plan: KinematicPlan) -> None:
         """The seeds the planner placed itself: small cubes in their frame's colour (the seeds of the
         Seeds tab are spheres); a click hands the seed to `on_auto_seed_click` (it becomes a user seed)."""
         auto = [s for s in plan.seeds if s.origin == "auto"]
-        key = tuple((s.frame, *np.round(s.point, 6)) for s in auto)
+        key = (tuple(s.frame for s in auto), np.round([s.point for s in auto], 6).tobytes())
         if key == self.auto_seed_key:     # a warm re-plan mostly keeps them: send nothing
             return
         self.auto_seed_key = key
@@ -267,7 +328,7 @@ class SceneView:
             if handle is None:
                 self.target_handles[name] = self.server.scene.add_box(name, dimensions=(0.03, 0.03, 0.03), color=color, position=target)
                 continue
-            if not np.allclose(handle.position, target):
+            if np.abs(np.asarray(handle.position) - target).max() > 1e-9:   # cheaper than np.allclose
                 handle.position = target
             if tuple(handle.color) != tuple(color):
                 handle.color = color
@@ -275,15 +336,7 @@ class SceneView:
     def highlight_error(self, frames: set[str]) -> None:
         """Mark the named frames' trajectories red (the last good plan stays drawn)."""
         with self.lock, self.server.atomic():
-            for frame, handle in list(self.trajectory_handles.items()):
-                color = ERROR_COLOR if frame in frames else FRAME_COLORS[frame]
-                if self.plan is not None:
-                    count = max(2, int(SAMPLES_PER_SECOND * self.plan.duration) + 1)
-                    points = self.plan.trajectories[frame].position(np.linspace(0.0, self.plan.duration, count))
-                    self.trajectory_handles[frame] = self.server.scene.add_line_segments(
-                        f"/trajectories/{frame}", polyline_segments(points), colors=color, thickness=0.014 if frame in frames else 0.006
-                    )
-            self.highlighted_frames = set(frames)
+            self._style_trajectories(set(frames))
 
     def draw_failed_leg(self, frame: str | None, start=None, goal=None, narrowest=None) -> None:
         """A leg whose region path failed: a dashed line from where the frame starts to its target and,
