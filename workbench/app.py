@@ -64,13 +64,12 @@ class Workbench:
         self._last_pose: np.ndarray | None = None
         self.view = SceneView(server)
         self.view.regions.on_click = self.set_status
-        server.scene.set_up_direction("+z")
-        self.view.draw_environment(session.scene)
-        self.view.set_robot(session.robot)
         self.reach = self._reach()
         gui = server.gui
         gui.configure_theme(control_width=CONTROL_WIDTH)
         self.status = gui.add_markdown("Planning…")
+        if session.result is not None:   # sent with the GUI, ahead of the scene (see the end of __init__)
+            self.set_status(*self.plan_status(session.result, stale=False))
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs, workspace or Workspace.at())
         self.view.on_auto_seed_click = self.editor.on_adopt_seed
@@ -106,8 +105,14 @@ class Workbench:
         session.input_listeners.append(self.on_inputs_changed)
         self._player = threading.Thread(target=self._play_loop, name="mcplan-play", daemon=True)
         self._player.start()
+        # A page that connects is sent the messages in the order they were made, and applies a batch
+        # of GUI-only messages at once but scene messages in its render loop: the GUI and the status
+        # first, then the plan, the environment and the robot's meshes.
         if session.result is not None:  # planned before we subscribed
             self.on_plan(session.result)
+        server.scene.set_up_direction("+z")
+        self.view.draw_environment(session.scene)
+        self.view.set_robot(session.robot)
         self.show_time()
 
     # -- status -------------------------------------------------------------------------------
@@ -119,13 +124,20 @@ class Workbench:
         return self.status.content
 
     # -- plan results (worker thread) ---------------------------------------------------------
-    def on_plan(self, result: PlanResult) -> None:
-        stale = STALE_NOTE if self.dynamics.stale else ""
+    def plan_status(self, result: PlanResult, stale: bool | None = None) -> tuple[str, bool]:
+        """The status line for a plan result: (text, error); `stale` (default: the dynamics panel's)
+        adds the stale-result note."""
+        stale = STALE_NOTE if (self.dynamics.stale if stale is None else stale) else ""
         if result.ok:
+            return f"{badge('OK', GOOD)} {result.message}{stale}", False
+        return f"{badge('ERROR', BAD)} {result.message}{stale}", True
+
+    def on_plan(self, result: PlanResult) -> None:
+        if result.ok:
+            self.set_status(*self.plan_status(result))
             self.view.draw_plan(result.plan, result.sequence)
             self.view.draw_failed_leg(None)
             self.editor.flag(set(), set())
-            self.set_status(f"{badge('OK', GOOD)} {result.message}{stale}")
             if self.dynamics.needs_spare():
                 threading.Thread(target=self.dynamics.prewarm, name="mcplan-prewarm", daemon=True).start()
         else:
@@ -133,7 +145,7 @@ class Workbench:
             self.view.highlight_error(frames)
             self.view.draw_failed_leg(*self.failed_leg(result))
             self.editor.flag(result.violation_segments(), frames)
-            self.set_status(f"{badge('ERROR', BAD)} {result.message}{stale}", error=True)
+            self.set_status(*self.plan_status(result))
         self.mark_dynamic()
         duration = float(result.sequence.times[-1])
         if abs(self.time_slider.max - duration) > 1e-9:
@@ -305,4 +317,9 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
+    # No image-based lighting: under software WebGL (a browser without a GPU) preparing viser's HDRI
+    # environment map kept the page busy for 13-19 s before it drew the scene, the GUI or the status
+    # (docs/benchmarks.md). The default lights alone, without shadows, light the meshes.
+    server.scene.configure_environment_map(None)
+    server.scene.configure_default_lights(True, cast_shadow=False)
     return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
