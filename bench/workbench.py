@@ -4,8 +4,9 @@
 
 first_plan: `mcplan serve` in a subprocess (it prints its URL once the first plan is computed and
 drawn); from that line to the GUI's tabs, then to the first plan's status ("plan ok"), shown in a
-chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. Under software WebGL
-(swiftshader) the page takes seconds to take in the scene's meshes before the status update behind them.
+chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. bare_viser_url_to_text_shown_s:
+the same for a viser server with one text line and no scene, in the same browser: the floor (loading
+viser's client and opening its websocket).
 edit_to_draw_ms: from a target edit (the LH target of segment 1 moved by ±2 cm through its GUI
 handle, as a browser edit arrives) to the new trajectory sent to the browser (SceneView draw done).
 Bar: median <= 150 ms.
@@ -50,8 +51,19 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+#: The floor: a viser server with one line of text and no scene, timed the same way in the same browser.
+BARE_VISER = """import sys, time, viser
+server = viser.ViserServer(host="127.0.0.1", port=int(sys.argv[1]), verbose=False)
+server.gui.add_markdown("plan ok")
+print(f"bare viser on http://127.0.0.1:{sys.argv[1]}", flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
 def first_plan() -> dict:
-    """`mcplan serve` started; seconds from its URL line to "plan ok" in the page."""
+    """`mcplan serve` started; seconds from its URL line to "plan ok" in the page; the same for a
+    bare viser server (no scene, one text line) in the same browser."""
     from playwright.sync_api import sync_playwright
 
     port = 8700 + os.getpid() % 200
@@ -59,15 +71,20 @@ def first_plan() -> dict:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)   # open before, as a user's is
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
-            return served_first_plan(page, port)
+            out = served_first_plan(page, port, [sys.executable, "-m", "workbench.cli", "serve", SEQUENCE, "--port", str(port),
+                                                 "--no-token"], tab="Sequence")
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            bare = served_first_plan(page, port + 1, [sys.executable, "-c", BARE_VISER, str(port + 1)])
+            out["bare_viser_url_to_text_shown_s"] = bare["url_to_plan_shown_s"]
+            return out
         finally:
             browser.close()
 
 
-def served_first_plan(page, port: int) -> dict:
+def served_first_plan(page, port: int, command: list[str], tab: str | None = None) -> dict:
+    """Start `command` (it prints its URL), open the URL: seconds to the tab `tab`, then to "plan ok"."""
     started = time.perf_counter()
-    server = subprocess.Popen([sys.executable, "-m", "workbench.cli", "serve", SEQUENCE, "--port", str(port), "--no-token"],
-                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    server = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         url = None
         for line in server.stdout:
@@ -79,7 +96,8 @@ def served_first_plan(page, port: int) -> dict:
         if url is None:
             raise RuntimeError("mcplan serve exited without printing its URL")
         page.goto(url)
-        page.get_by_role("tab", name="Sequence").wait_for(timeout=120_000)
+        if tab is not None:
+            page.get_by_role("tab", name=tab).wait_for(timeout=120_000)
         gui = time.perf_counter()
         page.get_by_text("plan ok").first.wait_for(timeout=120_000)
         shown = time.perf_counter()

@@ -61,3 +61,14 @@ def dying_plan(kin_plan, robot, scene, options, progress, cancel):
     import os
 
     os._exit(3)
+
+
+def quick_simulation(dynamic, robot, scene, options, progress, cancel):
+    """TEST DOUBLE of workbench.simulate_job.simulate_plan: the dynamic plan's own motion as the
+    "simulated" one, falling at half its duration."""
+    from workbench.simulate_job import SimulatedMotion
+
+    for percent in (25, 50, 75, 100):
+        progress(percent, percent / 100.0 * float(dynamic.t[-1]), 0.0)
+    return SimulatedMotion(t=np.asarray(dynamic.t), q=np.asarray(dynamic.q), crossed=False, fell=0.5 * float(dynamic.t[-1]),
+                           status="fell", wall_seconds=0.01)

@@ -449,6 +449,38 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     wb.source.value = "kinematic guide"
 
 
+def test_simulate_runs_on_the_current_dynamic_result_and_goes_stale_after_an_edit(workbench):
+    """Simulate (a stand-in target in a real worker process) runs on the current dynamic result: its
+    verdict reaches the status, the ghost follows the time slider with the simulated motion; an
+    edit makes it stale (grey ghost, STALE text) and Simulate waits for a new dynamic result."""
+    from workbench.scene_view import GHOST_COLOR, GHOST_STALE_COLOR, interpolate_configuration
+
+    wb = workbench
+    wb.simulation.target = "dynamic_standin:quick_simulation"
+    press(wb.dynamics.run_button)
+    assert wb.dynamics.job.wait(60.0).status == "done"
+    assert not wb.simulation.run_button.disabled
+    press(wb.simulation.run_button)
+    state = wb.simulation.job.wait(120.0)
+    assert state.status == "done", state.error
+    dynamic = wb.dynamics.result
+    assert wb.simulation.source is dynamic and not wb.simulation.stale
+    assert f"fell at t = {0.5 * dynamic.t[-1]:.2f} s" in wb.status_text and "DID NOT CROSS" in wb.simulation.text.content
+    wb.time_slider.value = 2.0
+    ghost = wb.view.ghost_view
+    assert ghost is not None and ghost.color == GHOST_COLOR
+    assert np.allclose(ghost.q, interpolate_configuration(wb.session.robot.model, dynamic.t, dynamic.q, 2.0))
+    assert ghost.handles[1].opacity == pytest.approx(0.35)
+    target = np.array(wb.editor.targets["LH"].value)
+    wb.editor.targets["LH"].value = tuple(target + [0.0, 0.0, 0.01])
+    settle(wb)
+    assert wb.simulation.stale and "STALE" in wb.simulation.text.content
+    assert wb.view.ghost_view.color == GHOST_STALE_COLOR and wb.simulation.run_button.disabled
+    wb.editor.targets["LH"].value = tuple(target)
+    settle(wb)
+    wb.source.value = "kinematic guide"
+
+
 def started_slow_job(wb) -> DynamicJob:
     """A job of the stand-in that iterates every 50 ms, on the workbench's plan, once it iterates."""
     job = DynamicJob(JobRequest.for_plan(wb.session.result.plan), target="dynamic_standin:slow_plan")

@@ -32,6 +32,8 @@ from .guard import guarded
 from .jobs import DEFAULT_TARGET
 from .scene_view import SceneView, interpolate_configuration
 from .session import PlanResult, Session
+from .simulate_job import TARGET as SIMULATE_TARGET
+from .simulate_panel import SimulatePanel
 from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
@@ -51,7 +53,7 @@ class Workbench:
     """Server-side state shared by every connected tab."""
 
     def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-                 workspace: Workspace | None = None):
+                 workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET):
         self.server, self.session = server, session
         self.syncing = 0
         self.time = 0.0
@@ -91,6 +93,8 @@ class Workbench:
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
             self.dynamics = DynamicsPanel(self, dynamic_target, self.on_dynamic_result)
+            self.simulation = SimulatePanel(self, self.on_simulated, target=simulate_target,
+                                            order=self.dynamics.report_folder.order + 0.5)   # above the plots
         with self.editor.files_tab, gui.add_folder("Export"):   # downloads sit with the other files
             self.export_note = gui.add_markdown(EXPORT_NOTE_KINEMATIC)
             self.json_button = gui.add_button("Download plan JSON", icon="download")
@@ -179,7 +183,9 @@ class Workbench:
         self.view.set_robot(self.session.robot)
         self.reach = self._reach()
         self.dynamics.clear()
+        self.simulation.clear()
         self.mark_dynamic()
+        self.show_time()
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
@@ -214,6 +220,12 @@ class Workbench:
     def show_time(self, t: float | None = None) -> None:
         t = self.time if t is None else t
         self.view.show_time(t, self.configuration_at(t))
+        simulated = self.simulation.result
+        if simulated is not None and len(simulated.q):
+            q = interpolate_configuration(self.session.robot.model, simulated.t, simulated.q, t)
+            self.view.show_ghost(self.session.robot, q, stale=self.simulation.stale)
+        else:
+            self.view.show_ghost(None)
 
     def seek(self, t: float) -> None:
         self.time_slider.value = round(min(max(t, 0.0), self.time_slider.max), 2)
@@ -259,6 +271,10 @@ class Workbench:
         if len(plan.q) and not self.dynamics.stale:
             self.source.value = DYNAMIC_POSE
 
+    def on_simulated(self, motion) -> None:
+        """A simulation finished (its poll thread): draw the ghost at the current time."""
+        self.show_time()
+
     def mark_dynamic(self) -> None:
         """Show everywhere whether the dynamic result is current: the pose picker, the summary, the
         export note and its re-run button. A stale result is never played back unless picked."""
@@ -274,6 +290,7 @@ class Workbench:
         else:
             self.export_note.content = EXPORT_NOTE_STALE if stale else EXPORT_NOTE_BOTH
         self.rerun_button.disabled = not stale
+        self.simulation.refresh()
 
     # -- export -------------------------------------------------------------------------------
     def _download(self, event, name: str, content: bytes) -> None:
@@ -306,12 +323,13 @@ class Workbench:
 
     def close(self) -> None:
         self._stop.set()
+        self.simulation.close()
         self.dynamics.close()
         self.session.close()
 
 
 def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-              workspace: Workspace | None = None) -> Workbench:
+              workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET) -> Workbench:
     """Populate `server` with the workbench for `session`; returns the shared state. Files open and
     save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
@@ -322,4 +340,4 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     # (docs/benchmarks.md). The default lights alone, without shadows, light the meshes.
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(True, cast_shadow=False)
-    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace, simulate_target=simulate_target)

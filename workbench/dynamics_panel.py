@@ -48,7 +48,7 @@ class DynamicsPanel:
         self.cancel_button.on_click(lambda _: self.on_cancel())
         self.progress = gui.add_progress_bar(0.0, animated=False)
         self.job_status = gui.add_markdown("No dynamic job yet.")
-        with gui.add_folder("Full report", expand_by_default=False):
+        with gui.add_folder("Full report", expand_by_default=False) as self.report_folder:
             self.report = gui.add_markdown("No dynamic result yet.")
         self.plots = Plots(host.server)
 

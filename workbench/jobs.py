@@ -73,14 +73,15 @@ class JobRequest:
     where: str = "workbench plan"
     robot_path: str | None = None
     options: dict | None = None
+    dynamic: dict | None = None     # DynamicPlan.to_json_dict(): the target then gets it instead of the plan
 
     @classmethod
     def for_plan(cls, plan: KinematicPlan, where: str | Path | None = None, robot_path: str | None = None,
-                 options: dict | None = None) -> "JobRequest":
+                 options: dict | None = None, dynamic: dict | None = None) -> "JobRequest":
         """The request for `plan`, its sequence's file references made absolute (the child resolves
         them wherever it runs)."""
         document = plan_to_dict(replace(plan, sequence=absolute_references(plan.sequence)))
-        return cls(document, str(where or cls.where), robot_path, options)
+        return cls(document, str(where or cls.where), robot_path, options, dynamic)
 
 
 def absolute_references(sequence: MotionSequence) -> MotionSequence:
@@ -140,13 +141,17 @@ def _child(target: str, requests, messages, cancel, warm: JobRequest | None, rea
         request = requests.get()
         messages.put(("stage", "loading robot, scene and kinematic plan"))
         loaded = load_plan(request.plan, request.where, request.robot_path, reuse=reuse)
-        options = None if request.options is None else DynamicOptions.from_dict(request.options)
-        messages.put(("stage", "dynamic solve"))
+        messages.put(("stage", "dynamic solve" if request.dynamic is None else "simulation"))
 
         def progress(iteration, cost, gap=float("nan")):
             messages.put(("progress", int(iteration), float(cost), float(gap)))
 
-        result = function(loaded.plan, loaded.inputs.robot, loaded.inputs.scene, options, progress, cancel)
+        if request.dynamic is None:
+            options = None if request.options is None else DynamicOptions.from_dict(request.options)
+            subject = loaded.plan
+        else:      # a job on the dynamic result (the simulation): the target gets that plan, its own options
+            options, subject = request.options, DynamicPlan.from_json_dict(request.dynamic)
+        result = function(subject, loaded.inputs.robot, loaded.inputs.scene, options, progress, cancel)
         messages.put(("done", result.to_json_dict()))
     except BaseException as error:  # everything goes back to the GUI, nothing is swallowed
         messages.put(("error", f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=6)}"))
@@ -212,11 +217,13 @@ class Worker:
 
 class DynamicJob:
     """One run of the dynamic stage in a spawned process; `on_change(state)` after every message.
-    `worker`: a Worker spawned ahead (Worker.spawn) to run it on; None spawns one at start()."""
+    `worker`: a Worker spawned ahead (Worker.spawn) to run it on; None spawns one at start().
+    `result_type`: what the target returns (from_json_dict reads it back; DynamicPlan, or the
+    simulation's workbench.simulate_job.SimulatedMotion); its `status` "cancelled" ends the job CANCELLED."""
 
     def __init__(self, request: JobRequest, on_change: Callable[[JobState], None] | None = None,
-                 target: str = DEFAULT_TARGET, worker: Worker | None = None):
-        self.request, self.target = request, target
+                 target: str = DEFAULT_TARGET, worker: Worker | None = None, result_type=DynamicPlan):
+        self.request, self.target, self.result_type = request, target, result_type
         self.on_change = on_change
         self.state = JobState()
         self.worker = worker
@@ -300,9 +307,9 @@ class DynamicJob:
         self._notify()
 
     def _finish_with(self, document: dict) -> None:
-        """The child's result (DynamicPlan.to_json_dict()) back as a DynamicPlan."""
+        """The child's result (`result_type.to_json_dict()`) back as a `result_type`."""
         try:
-            self.state.result = DynamicPlan.from_json_dict(document)
+            self.state.result = self.result_type.from_json_dict(document)
         except (KeyError, TypeError, ValueError) as error:
             self._finish(JobStatus.FAILED, f"the dynamic worker's result is malformed: {type(error).__name__}: {error}")
             return

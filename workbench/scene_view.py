@@ -1,5 +1,6 @@
-"""Drawing into the viser scene: robot meshes, obstacles, surfaces, IRIS regions, reach polytopes,
-Bézier trajectories with region-change knots, targets and seeds. Reads planner_core results; plans
+"""Drawing into the viser scene: obstacles, surfaces, IRIS regions, reach polytopes, Bézier
+trajectories with region-change knots, targets and seeds, the robot and the simulated robot
+(workbench.robot_view). Reads planner_core results; plans
 nothing. Every batch of updates runs inside `server.atomic()`.
 """
 
@@ -8,15 +9,12 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import viser
 
 from planner_core.bezier import bernstein
 from planner_core.frames import FRAMES
-from planner_core.geometry import quat_wxyz_from_xyzw
 from planner_core.kinematic import KinematicPlan
 from planner_core.robot import Robot
 from planner_core.scene import Scene
@@ -24,12 +22,13 @@ from planner_core.sequence import MotionSequence
 
 from .colors import ERROR_COLOR, FRAME_COLORS, OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
 from .region_view import RegionView
+from .robot_view import RobotView, interpolate_configuration  # noqa: F401 (interpolate_configuration: app, tests)
 
 SURFACE_HALF_SIZE = 0.3   # m, drawn extent of a contact surface patch
 SAMPLES_PER_SECOND = 40   # trajectory polyline density
 MARKER_RADIUS = 0.02      # m
 AUTO_SEED_SIZE_M = 0.03
-ROBOT_DEFAULT_COLOR = (180, 180, 190)
+GHOST_COLOR, GHOST_STALE_COLOR, GHOST_OPACITY = (40, 120, 255), (150, 150, 150), 0.35   # the simulated robot
 
 
 def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -41,10 +40,6 @@ def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[n
     centre = point + 1e-3 * normal
     vertices = np.array([centre + half * (su * u + sv * v) for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     return vertices, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
-
-
-def wxyz_from_rotation(rotation: np.ndarray) -> np.ndarray:
-    return quat_wxyz_from_xyzw(pin.Quaternion(np.asarray(rotation)).coeffs())
 
 
 def dashed_segments(start: np.ndarray, goal: np.ndarray, dash: float = 0.05) -> np.ndarray:
@@ -94,96 +89,6 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------------
-# Robot
-
-
-#: Visual meshes are decimated to at most this many triangles each (fast-simplification).
-MAX_FACES_PER_MESH = 1500
-
-
-class RobotView:
-    """The robot's visual meshes (Pinocchio visual model), posed with updateGeometryPlacements."""
-
-    def __init__(self, server: viser.ViserServer, robot: Robot, root: str = "/robot"):
-        import trimesh
-
-        self.server, self.robot, self.root = server, robot, root
-        self.data = robot.model.createData()       # our own Data: never shared with another thread
-        self.geometry_data = pin.GeometryData(robot.visual_model)
-        self.handles = []
-        cache: dict[str, trimesh.Trimesh] = {}
-        for index, geometry in enumerate(robot.visual_model.geometryObjects):
-            mesh = self._mesh(geometry, cache, trimesh)
-            if mesh is None:
-                self.handles.append(None)
-                continue
-            rgba = np.asarray(geometry.meshColor, dtype=float)
-            color = tuple(int(255 * c) for c in rgba[:3]) if rgba[3] > 0 and np.any(rgba[:3] > 0.25) else ROBOT_DEFAULT_COLOR
-            handle = server.scene.add_mesh_simple(
-                f"{root}/{index}_{geometry.name}", mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32),
-                color=color, flat_shading=False,
-            )
-            self.handles.append(handle)
-        self.q = None
-
-    @staticmethod
-    def _mesh(geometry, cache, trimesh):
-        path = getattr(geometry, "meshPath", "") or ""
-        scale = np.asarray(getattr(geometry, "meshScale", np.ones(3)), dtype=float)
-        if path and Path(path).exists():
-            if path not in cache:
-                mesh = trimesh.load(path, force="mesh")
-                if len(mesh.faces) > MAX_FACES_PER_MESH:  # G1 ships 290k faces: too many for software WebGL
-                    mesh = mesh.simplify_quadric_decimation(face_count=MAX_FACES_PER_MESH)
-                cache[path] = mesh
-            mesh = cache[path].copy()
-            mesh.apply_scale(scale)
-            return mesh
-        shape = geometry.geometry
-        name = type(shape).__name__
-        if name == "Box":
-            return trimesh.creation.box(extents=2.0 * np.asarray(shape.halfSide))
-        if name == "Sphere":
-            return trimesh.creation.icosphere(radius=float(shape.radius), subdivisions=2)
-        if name == "Cylinder":
-            return trimesh.creation.cylinder(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
-        if name == "Capsule":
-            return trimesh.creation.capsule(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
-        return None
-
-    def pose(self, q: np.ndarray) -> None:
-        q = np.asarray(q, dtype=float)
-        self.q = q
-        pin.forwardKinematics(self.robot.model, self.data, q)
-        pin.updateGeometryPlacements(self.robot.model, self.data, self.robot.visual_model, self.geometry_data)
-        with self.server.atomic():
-            for handle, placement in zip(self.handles, self.geometry_data.oMg):
-                if handle is None:
-                    continue
-                handle.position = placement.translation.copy()
-                handle.wxyz = wxyz_from_rotation(placement.rotation)
-
-    def remove(self) -> None:
-        for handle in self.handles:
-            if handle is not None:
-                handle.remove()
-        self.handles = []
-
-
-def interpolate_configuration(model: pin.Model, times: np.ndarray, qs: np.ndarray, t: float) -> np.ndarray:
-    """q(t) from the dynamic knots, with pin.interpolate between neighbours."""
-    times = np.asarray(times, dtype=float)
-    if t <= times[0]:
-        return np.asarray(qs[0], dtype=float)
-    if t >= times[-1]:
-        return np.asarray(qs[-1], dtype=float)
-    k = int(np.searchsorted(times, t, side="right")) - 1
-    span = times[k + 1] - times[k]
-    alpha = 0.0 if span <= 0 else (t - times[k]) / span
-    return pin.interpolate(model, np.asarray(qs[k], dtype=float), np.asarray(qs[k + 1], dtype=float), alpha)
-
-
-# ----------------------------------------------------------------------------------------------
 # Scene, plan, seeds
 
 
@@ -194,6 +99,7 @@ class SceneView:
     server: viser.ViserServer
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
+    ghost_view: RobotView | None = None     # the simulated robot (translucent), once a simulation is done
     regions: RegionView = None      # made in __post_init__
     trajectory_handles: dict[str, object] = field(default_factory=dict)
     trajectory_keys: dict[str, tuple] = field(default_factory=dict)   # what each drawn polyline shows
@@ -242,6 +148,24 @@ class SceneView:
             if self.robot_view is not None:
                 self.robot_view.remove()
             self.robot_view = RobotView(self.server, robot)
+
+    def show_ghost(self, robot: Robot | None, q: np.ndarray | None = None, stale: bool = False) -> None:
+        """The simulated robot at configuration q, translucent, grey when `stale` (robot None: remove it)."""
+        with self.lock:
+            if robot is None or q is None:
+                if self.ghost_view is not None:
+                    self.ghost_view.remove()
+                    self.ghost_view = None
+                return
+            if self.ghost_view is None or self.ghost_view.robot is not robot:
+                if self.ghost_view is not None:
+                    self.ghost_view.remove()
+                self.ghost_view = RobotView(self.server, robot, root="/simulated_robot", color=GHOST_COLOR, opacity=GHOST_OPACITY)
+            color = GHOST_STALE_COLOR if stale else GHOST_COLOR
+            if self.ghost_view.color != color:
+                self.ghost_view.set_color(color)
+                self.ghost_view.color = color
+            self.ghost_view.pose(q)
 
     # -- plan ---------------------------------------------------------------------------------
     def draw_plan(self, plan: KinematicPlan, sequence: MotionSequence, highlight: set[str] = frozenset()) -> None:
