@@ -110,7 +110,7 @@ class Editor:
             self.targets[frame].on_update(lambda _, f=frame: self.on_target(f))
             self.use_normals[frame] = gui.add_checkbox("Approach normal", False)
             self.use_normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
-            self.normals[frame] = gui.add_vector3("Normal", (0.0, 0.0, 1.0), step=0.1)
+            self.normals[frame] = gui.add_vector3("Normal", (0.0, 0.0, 1.0), step=0.1, visible=False)
             self.normals[frame].on_update(lambda _, f=frame: self.on_normal(f))
 
     def open_folders(self, frames: set[str]) -> None:
@@ -200,6 +200,7 @@ class Editor:
             if has_normal:
                 self.normals[frame].value = tuple(float(v) for v in segment.normals[frame])
             self.normals[frame].disabled = not has_normal
+            self.normals[frame].visible = has_normal      # shown once "Approach normal" is ticked
         self._sync_gizmos(segment)
         seeds = sequence.seeds
         seed_options = [f"seed {i + 1}" for i in range(len(seeds))] or ["none"]

@@ -10,6 +10,8 @@ callback and a multiprocessing Event as `cancel`. Messages come back through a m
     ("stage", text) | ("progress", iteration, cost, gap) | ("done", DynamicPlan.to_json_dict()) | ("error", text)
 
 and the poll thread in the GUI process turns the result back into a DynamicPlan (JobState.result).
+A request with `dynamic` (a DynamicPlan document: the Simulate job, workbench.simulate_job) hands the
+target that plan instead of the kinematic one, and the job reads its result back as `result_type`.
 
 A `Worker` can be spawned ahead of its job (`Worker.spawn(target, warm)`): it imports the dynamic
 stage and loads the robot and scene of `warm` (a JobRequest of the current plan), then waits for its

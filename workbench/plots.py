@@ -85,7 +85,8 @@ class Plots:
 
     def __init__(self, server: viser.ViserServer):
         self.server = server
-        common = {"scales": NUMERIC_X, "legend": LEGEND, "aspect": 1.6}
+        # hidden until they have data: a page then mounts three charts fewer at connect
+        common = {"scales": NUMERIC_X, "legend": LEGEND, "aspect": 1.6, "visible": False}
         self.torques = server.gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.ones(2)),
             series=({"label": "t (s)"}, {"label": "max |τ|/limit", "stroke": "rgb(231, 76, 60)", "width": 2},
@@ -104,9 +105,11 @@ class Plots:
 
     def show_cost(self, history) -> None:
         self.cost.data = cost_series(history)
+        self.cost.visible = bool(len(history))
 
     def show_result(self, plan: DynamicPlan, torque_limit: np.ndarray) -> None:
         self.torques.data = torque_series(plan.t, plan.tau, torque_limit)
+        self.torques.visible = self.forces.visible = True
         labels, data = force_series(plan.t, plan.forces, plan.contacts)
         if labels:
             series = [{"label": "t (s)"}]
