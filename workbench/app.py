@@ -45,6 +45,8 @@ EXPORT_NOTE_STALE = ("Plan JSON: the kinematic plan only. The dynamic result is 
                      "since it was solved) and is left out: re-run dynamics to export both.")
 #: viser's widest control panel (24 em): the six tabs fit one row in it (tests/test_browser.py).
 CONTROL_WIDTH = "large"
+#: Light intensities without an environment map (three.js units), chosen by eye on the screenshot.
+SKY_LIGHT, SUN_LIGHT = 1.6, 1.6
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
@@ -337,7 +339,10 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
     # No image-based lighting: under software WebGL (a browser without a GPU) preparing viser's HDRI
     # environment map kept the page busy for 13-19 s before it drew the scene, the GUI or the status
-    # (docs/benchmarks.md). The default lights alone, without shadows, light the meshes.
+    # (docs/benchmarks.md). Instead: viser's default lights without shadows, a hemisphere light and a
+    # sun from behind the start (the view's side), so that faces turned differently read differently.
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(True, cast_shadow=False)
+    server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(110, 110, 120), intensity=SKY_LIGHT)
+    server.scene.add_light_directional("/lights/sun", intensity=SUN_LIGHT, position=(-2.0, -3.0, 4.0))
     return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace, simulate_target=simulate_target)
