@@ -230,6 +230,30 @@ def test_tabs_fit_one_row_and_picking_a_segment_opens_its_moving_frames(served):
             wb.editor.segment_dropdown.value = "1"
 
 
+def test_simulate_shows_its_verdict_and_the_ghost(served):
+    """Run dynamics, then Simulate (stand-ins in real worker processes) from the page: the verdict
+    reaches the page's status, by then the simulated robot's translucent meshes are drawn (server side:
+    the page's three.js scene is not read here)."""
+    wb, running, playwright = served
+    wb.dynamics.target, wb.simulation.target = "dynamic_standin:quick_plan", "dynamic_standin:quick_simulation"
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        try:
+            page = open_workbench(browser, running, wb)
+            pick_tab(page, "Dynamics")
+            page.get_by_role("button", name="Run dynamics").dispatch_event("click")
+            page.get_by_text("dynamic job done").first.wait_for(timeout=180_000)
+            simulate = page.get_by_role("button", name="Simulate", exact=True)
+            wait_until(lambda: simulate.is_enabled(), 10.0, "Simulate to be offered")
+            simulate.dispatch_event("click")
+            page.get_by_text("simulation: fell at t =").first.wait_for(timeout=180_000)
+            ghost = wb.view.ghost_view
+            assert ghost is not None and all(h.opacity == 0.35 for h in ghost.handles if h)
+        finally:
+            browser.close()
+            wb.dynamics.target = "dynamic_standin:slow_plan"
+
+
 def plan_sequence_table(wb) -> dict:
     from planner_core.plan_io import plan_to_dict
 

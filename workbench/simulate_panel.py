@@ -111,9 +111,9 @@ class SimulatePanel:
         self.cancel_button.disabled = True
         if state.status is JobStatus.DONE:
             self.result, self.source = state.result, self._job_source
+            self.on_result(self.result)          # the ghost first, then the verdict that points at it
             self.set_status(f"{badge('CROSSED', GOOD) if self.result.crossed else badge('DID NOT CROSS', BAD)} "
                             f"simulation: {self.result.verdict()}", error=not self.result.crossed)
-            self.on_result(self.result)
         elif state.status is JobStatus.CANCELLED:
             self.text.content = f"{badge('CANCELLED', STALE)} simulation cancelled"
         else:
