@@ -132,6 +132,28 @@ def test_target_edit_replans_and_redraws(workbench):
     assert np.allclose(wb.editor.gizmos["LH"].position, target + [0, 0, 0.04])
 
 
+def test_polyline_follows_the_trajectory_and_a_redraw_keeps_its_nodes(workbench):
+    """The drawn polyline lies on the planned curve (every piece sampled from its start to its end);
+    re-drawing moves the existing nodes instead of adding new ones."""
+    from workbench.scene_view import trajectory_polyline
+
+    wb = workbench
+    plan = wb.session.result.plan
+    for frame, trajectory in plan.trajectories.items():
+        points = trajectory_polyline(trajectory)
+        times = np.concatenate([np.linspace(p.t0, p.t1, max(2, int(np.ceil(40 * p.duration)) + 1))[(k > 0):]
+                                for k, p in enumerate(trajectory.pieces)])
+        assert np.allclose(points, trajectory.position(times), atol=1e-9), frame
+        assert np.allclose(points[-1], trajectory.position([plan.duration])[0], atol=1e-9)
+    handles = dict(wb.view.trajectory_handles)
+    wb.view.highlight_error({"LH"})
+    assert wb.view.trajectory_handles["LH"].thickness > wb.view.trajectory_handles["T"].thickness
+    assert tuple(wb.view.trajectory_handles["LH"].colors) == (220, 30, 30)
+    wb.view.draw_plan(plan, wb.session.sequence)
+    assert wb.view.trajectory_handles == handles and not wb.view.highlighted_frames
+    assert tuple(wb.view.trajectory_handles["LH"].colors) != (220, 30, 30)
+
+
 def test_gizmo_drag_replans(workbench):
     wb = workbench
     wb.editor.segment_dropdown.value = "1"
@@ -178,6 +200,39 @@ def test_picking_a_segment_shows_it_and_gizmos_are_grabbable(workbench):
     where = wb.session.result.plan.trajectories[still].position([times[2]])[0]
     assert np.allclose(wb.editor.targets[still].value, where, atol=1e-6)
     wb.editor.segment_dropdown.value = "1"
+
+
+def gui_folders(wb) -> dict[str, list]:
+    """The live folders of the server's GUI by label (what a connecting browser is sent)."""
+    folders: dict[str, list] = {}
+    for handle in wb.server.gui._container_handle_from_uuid.values():
+        if isinstance(handle, viser.GuiFolderHandle) and not handle._impl.removed:
+            folders.setdefault(handle.label, []).append(handle)
+    return folders
+
+
+def test_picking_a_segment_opens_the_folders_of_its_moving_frames(workbench):
+    """The folders of the frames given a target in the picked segment open, the others close; every
+    folder stays at its place (order) and its new inputs edit the sequence."""
+    wb = workbench
+    wb.editor.segment_dropdown.value = "1"
+    orders = {f: wb.editor.folders[f].order for f in FRAMES}
+    old_target = wb.editor.targets["RF"]
+    wb.editor.segment_dropdown.value = "4"        # T, RF, RK move
+    expanded = {f for f in FRAMES if wb.editor.folders[f]._impl.props.expand_by_default}
+    assert expanded == {"T", "RF", "RK"}
+    assert {f: wb.editor.folders[f].order for f in FRAMES} == orders
+    assert old_target._impl.removed and not wb.editor.targets["RF"]._impl.removed
+    live = gui_folders(wb)
+    assert all(len(live[f"Frame {f}"]) == 1 for f in FRAMES)      # no folder left behind twice
+    assert wb.editor.targets["RF"] in live["Frame RF"][0]._children.values()
+    moved = np.array(wb.editor.targets["RF"].value) + [0.0, 0.02, 0.0]
+    wb.editor.targets["RF"].value = tuple(moved)           # the new field edits segment 4's target
+    assert np.allclose(wb.session.sequence.segments[3].motion["RF"], moved)
+    wb.editor.targets["RF"].value = tuple(moved - [0.0, 0.02, 0.0])
+    settle(wb)
+    wb.editor.segment_dropdown.value = "1"
+    assert {f for f in FRAMES if wb.editor.folders[f]._impl.props.expand_by_default} == {"LH", "T"}
 
 
 def test_messages_number_segments_from_one_with_the_field_path():
@@ -391,6 +446,38 @@ def test_dynamic_job_runs_in_the_background_and_plays_back(workbench):
     assert not wb.dynamics.run_button.disabled
     assert len(wb.dynamics.plots.forces.data) == 5                  # t + (normal, margin) for LF and RF
     assert np.max(wb.dynamics.plots.torques.data[1]) == pytest.approx(0.2)
+    wb.source.value = "kinematic guide"
+
+
+def test_simulate_runs_on_the_current_dynamic_result_and_goes_stale_after_an_edit(workbench):
+    """Simulate (a stand-in target in a real worker process) runs on the current dynamic result: its
+    verdict reaches the status, the ghost follows the time slider with the simulated motion; an
+    edit makes it stale (grey ghost, STALE text) and Simulate waits for a new dynamic result."""
+    from workbench.scene_view import GHOST_COLOR, GHOST_STALE_COLOR, interpolate_configuration
+
+    wb = workbench
+    wb.simulation.target = "dynamic_standin:quick_simulation"
+    press(wb.dynamics.run_button)
+    assert wb.dynamics.job.wait(60.0).status == "done"
+    assert not wb.simulation.run_button.disabled
+    press(wb.simulation.run_button)
+    state = wb.simulation.job.wait(120.0)
+    assert state.status == "done", state.error
+    dynamic = wb.dynamics.result
+    assert wb.simulation.source is dynamic and not wb.simulation.stale
+    assert f"fell at t = {0.5 * dynamic.t[-1]:.2f} s" in wb.status_text and "DID NOT CROSS" in wb.simulation.text.content
+    wb.time_slider.value = 2.0
+    ghost = wb.view.ghost_view
+    assert ghost is not None and ghost.color == GHOST_COLOR
+    assert np.allclose(ghost.q, interpolate_configuration(wb.session.robot.model, dynamic.t, dynamic.q, 2.0))
+    assert ghost.handles[1].opacity == pytest.approx(0.35)
+    target = np.array(wb.editor.targets["LH"].value)
+    wb.editor.targets["LH"].value = tuple(target + [0.0, 0.0, 0.01])
+    settle(wb)
+    assert wb.simulation.stale and "STALE" in wb.simulation.text.content
+    assert wb.view.ghost_view.color == GHOST_STALE_COLOR and wb.simulation.run_button.disabled
+    wb.editor.targets["LH"].value = tuple(target)
+    settle(wb)
     wb.source.value = "kinematic guide"
 
 

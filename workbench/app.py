@@ -32,6 +32,8 @@ from .guard import guarded
 from .jobs import DEFAULT_TARGET
 from .scene_view import SceneView, interpolate_configuration
 from .session import PlanResult, Session
+from .simulate_job import TARGET as SIMULATE_TARGET
+from .simulate_panel import SimulatePanel
 from .sweep_panel import SweepPanel
 
 PLAY_FPS = 20.0
@@ -41,6 +43,10 @@ EXPORT_NOTE_KINEMATIC = "Plan JSON: the kinematic plan (no dynamic result yet)."
 EXPORT_NOTE_BOTH = "Plan JSON: the kinematic plan and its dynamic result."
 EXPORT_NOTE_STALE = ("Plan JSON: the kinematic plan only. The dynamic result is **stale** (the sequence changed "
                      "since it was solved) and is left out: re-run dynamics to export both.")
+#: viser's widest control panel (24 em): the six tabs fit one row in it (tests/test_browser.py).
+CONTROL_WIDTH = "large"
+#: Light intensities without an environment map (three.js units), chosen by eye on the screenshot.
+SKY_LIGHT, SUN_LIGHT = 1.6, 1.6
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
@@ -49,7 +55,7 @@ class Workbench:
     """Server-side state shared by every connected tab."""
 
     def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-                 workspace: Workspace | None = None):
+                 workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET):
         self.server, self.session = server, session
         self.syncing = 0
         self.time = 0.0
@@ -62,12 +68,12 @@ class Workbench:
         self._last_pose: np.ndarray | None = None
         self.view = SceneView(server)
         self.view.regions.on_click = self.set_status
-        server.scene.set_up_direction("+z")
-        self.view.draw_environment(session.scene)
-        self.view.set_robot(session.robot)
         self.reach = self._reach()
         gui = server.gui
+        gui.configure_theme(control_width=CONTROL_WIDTH)
         self.status = gui.add_markdown("Planning…")
+        if session.result is not None:   # sent with the GUI, ahead of the scene (see the end of __init__)
+            self.set_status(*self.plan_status(session.result, stale=False))
         tabs = gui.add_tab_group()
         self.editor = Editor(self, tabs, workspace or Workspace.at())
         self.view.on_auto_seed_click = self.editor.on_adopt_seed
@@ -89,7 +95,9 @@ class Workbench:
                     self.region_toggles[frame] = toggle
         with tabs.add_tab("Dynamics"):
             self.dynamics = DynamicsPanel(self, dynamic_target, self.on_dynamic_result)
-        with tabs.add_tab("Export"):
+            self.simulation = SimulatePanel(self, self.on_simulated, target=simulate_target,
+                                            order=self.dynamics.report_folder.order + 0.5)   # above the plots
+        with self.editor.files_tab, gui.add_folder("Export"):   # downloads sit with the other files
             self.export_note = gui.add_markdown(EXPORT_NOTE_KINEMATIC)
             self.json_button = gui.add_button("Download plan JSON", icon="download")
             self.json_button.on_click(lambda event: self.on_download_json(event))
@@ -103,8 +111,14 @@ class Workbench:
         session.input_listeners.append(self.on_inputs_changed)
         self._player = threading.Thread(target=self._play_loop, name="mcplan-play", daemon=True)
         self._player.start()
+        # A page that connects is sent the messages in the order they were made, and applies a batch
+        # of GUI-only messages at once but scene messages in its render loop: the GUI and the status
+        # first, then the plan, the environment and the robot's meshes.
         if session.result is not None:  # planned before we subscribed
             self.on_plan(session.result)
+        server.scene.set_up_direction("+z")
+        self.view.draw_environment(session.scene)
+        self.view.set_robot(session.robot)
         self.show_time()
 
     # -- status -------------------------------------------------------------------------------
@@ -116,13 +130,20 @@ class Workbench:
         return self.status.content
 
     # -- plan results (worker thread) ---------------------------------------------------------
-    def on_plan(self, result: PlanResult) -> None:
-        stale = STALE_NOTE if self.dynamics.stale else ""
+    def plan_status(self, result: PlanResult, stale: bool | None = None) -> tuple[str, bool]:
+        """The status line for a plan result: (text, error); `stale` (default: the dynamics panel's)
+        adds the stale-result note."""
+        stale = STALE_NOTE if (self.dynamics.stale if stale is None else stale) else ""
         if result.ok:
+            return f"{badge('OK', GOOD)} {result.message}{stale}", False
+        return f"{badge('ERROR', BAD)} {result.message}{stale}", True
+
+    def on_plan(self, result: PlanResult) -> None:
+        if result.ok:
+            self.set_status(*self.plan_status(result))
             self.view.draw_plan(result.plan, result.sequence)
             self.view.draw_failed_leg(None)
             self.editor.flag(set(), set())
-            self.set_status(f"{badge('OK', GOOD)} {result.message}{stale}")
             if self.dynamics.needs_spare():
                 threading.Thread(target=self.dynamics.prewarm, name="mcplan-prewarm", daemon=True).start()
         else:
@@ -130,7 +151,7 @@ class Workbench:
             self.view.highlight_error(frames)
             self.view.draw_failed_leg(*self.failed_leg(result))
             self.editor.flag(result.violation_segments(), frames)
-            self.set_status(f"{badge('ERROR', BAD)} {result.message}{stale}", error=True)
+            self.set_status(*self.plan_status(result))
         self.mark_dynamic()
         duration = float(result.sequence.times[-1])
         if abs(self.time_slider.max - duration) > 1e-9:
@@ -164,7 +185,9 @@ class Workbench:
         self.view.set_robot(self.session.robot)
         self.reach = self._reach()
         self.dynamics.clear()
+        self.simulation.clear()
         self.mark_dynamic()
+        self.show_time()
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
@@ -199,6 +222,12 @@ class Workbench:
     def show_time(self, t: float | None = None) -> None:
         t = self.time if t is None else t
         self.view.show_time(t, self.configuration_at(t))
+        simulated = self.simulation.result
+        if simulated is not None and len(simulated.q):
+            q = interpolate_configuration(self.session.robot.model, simulated.t, simulated.q, t)
+            self.view.show_ghost(self.session.robot, q, stale=self.simulation.stale)
+        else:
+            self.view.show_ghost(None)
 
     def seek(self, t: float) -> None:
         self.time_slider.value = round(min(max(t, 0.0), self.time_slider.max), 2)
@@ -244,6 +273,10 @@ class Workbench:
         if len(plan.q) and not self.dynamics.stale:
             self.source.value = DYNAMIC_POSE
 
+    def on_simulated(self, motion) -> None:
+        """A simulation finished (its poll thread): draw the ghost at the current time."""
+        self.show_time()
+
     def mark_dynamic(self) -> None:
         """Show everywhere whether the dynamic result is current: the pose picker, the summary, the
         export note and its re-run button. A stale result is never played back unless picked."""
@@ -259,6 +292,7 @@ class Workbench:
         else:
             self.export_note.content = EXPORT_NOTE_STALE if stale else EXPORT_NOTE_BOTH
         self.rerun_button.disabled = not stale
+        self.simulation.refresh()
 
     # -- export -------------------------------------------------------------------------------
     def _download(self, event, name: str, content: bytes) -> None:
@@ -291,15 +325,24 @@ class Workbench:
 
     def close(self) -> None:
         self._stop.set()
+        self.simulation.close()
         self.dynamics.close()
         self.session.close()
 
 
 def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-              workspace: Workspace | None = None) -> Workbench:
+              workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET) -> Workbench:
     """Populate `server` with the workbench for `session`; returns the shared state. Files open and
     save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
     server.initial_camera.position = (-1.6, -2.0, 1.7)
     server.initial_camera.look_at = (0.4, 0.0, 0.7)
-    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace)
+    # No image-based lighting: under software WebGL (a browser without a GPU) preparing viser's HDRI
+    # environment map kept the page busy for 13-19 s before it drew the scene, the GUI or the status
+    # (docs/benchmarks.md). Instead: viser's default lights without shadows, a hemisphere light and a
+    # sun from behind the start (the view's side), so that faces turned differently read differently.
+    server.scene.configure_environment_map(None)
+    server.scene.configure_default_lights(True, cast_shadow=False)
+    server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(110, 110, 120), intensity=SKY_LIGHT)
+    server.scene.add_light_directional("/lights/sun", intensity=SUN_LIGHT, position=(-2.0, -3.0, 4.0))
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace, simulate_target=simulate_target)

@@ -1,5 +1,6 @@
-"""Drawing into the viser scene: robot meshes, obstacles, surfaces, IRIS regions, reach polytopes,
-Bézier trajectories with region-change knots, targets and seeds. Reads planner_core results; plans
+"""Drawing into the viser scene: obstacles, surfaces, IRIS regions, reach polytopes, Bézier
+trajectories with region-change knots, targets and seeds, the robot and the simulated robot
+(workbench.robot_view). Reads planner_core results; plans
 nothing. Every batch of updates runs inside `server.atomic()`.
 """
 
@@ -7,14 +8,13 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from pathlib import Path
+from functools import lru_cache
 
 import numpy as np
-import pinocchio as pin
 import viser
 
+from planner_core.bezier import bernstein
 from planner_core.frames import FRAMES
-from planner_core.geometry import quat_wxyz_from_xyzw
 from planner_core.kinematic import KinematicPlan
 from planner_core.robot import Robot
 from planner_core.scene import Scene
@@ -22,12 +22,13 @@ from planner_core.sequence import MotionSequence
 
 from .colors import ERROR_COLOR, FRAME_COLORS, OBSTACLE_COLOR, REGION_COLOR, SURFACE_COLOR
 from .region_view import RegionView
+from .robot_view import RobotView, interpolate_configuration  # noqa: F401 (interpolate_configuration: app, tests)
 
 SURFACE_HALF_SIZE = 0.3   # m, drawn extent of a contact surface patch
 SAMPLES_PER_SECOND = 40   # trajectory polyline density
 MARKER_RADIUS = 0.02      # m
 AUTO_SEED_SIZE_M = 0.03
-ROBOT_DEFAULT_COLOR = (180, 180, 190)
+GHOST_COLOR, GHOST_STALE_COLOR, GHOST_OPACITY = (40, 120, 255), (150, 150, 150), 0.35   # the simulated robot
 
 
 def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -41,10 +42,6 @@ def surface_patch(point: np.ndarray, normal: np.ndarray, half: float) -> tuple[n
     return vertices, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
 
 
-def wxyz_from_rotation(rotation: np.ndarray) -> np.ndarray:
-    return quat_wxyz_from_xyzw(pin.Quaternion(np.asarray(rotation)).coeffs())
-
-
 def dashed_segments(start: np.ndarray, goal: np.ndarray, dash: float = 0.05) -> np.ndarray:
     """(n, 2, 3) segments of a dashed line start → goal: dashes and gaps of `dash` m."""
     count = max(1, int(np.linalg.norm(goal - start) / (2 * dash)))
@@ -52,99 +49,43 @@ def dashed_segments(start: np.ndarray, goal: np.ndarray, dash: float = 0.05) -> 
     return (start + s[..., None] * (goal - start)).astype(np.float32)
 
 
+LINE_M, HIGHLIGHT_LINE_M = 0.006, 0.014   # trajectory polyline thickness (world m)
+
+
+def trajectory_color(frame: str, highlighted: bool) -> tuple:
+    return ERROR_COLOR if highlighted else FRAME_COLORS[frame]
+
+
+def trajectory_thickness(highlighted: bool) -> float:
+    return HIGHLIGHT_LINE_M if highlighted else LINE_M
+
+
+def trajectory_key(trajectory) -> tuple:
+    """What a frame's drawing depends on: its pieces' times, regions and control points."""
+    return tuple((p.t0, p.t1, p.region, p.control_points.tobytes()) for p in trajectory.pieces)
+
+
+@lru_cache(maxsize=32)
+def _sample_basis(degree: int, count: int) -> np.ndarray:
+    basis = bernstein(degree, np.linspace(0.0, 1.0, count))
+    basis.setflags(write=False)
+    return basis
+
+
+def trajectory_polyline(trajectory, samples_per_second: float = SAMPLES_PER_SECOND) -> np.ndarray:
+    """(n, 3) points along the trajectory, each piece sampled evenly from its start to its end (one
+    cached basis matrix per degree and count: no per-sample piece lookup)."""
+    chunks = []
+    for k, piece in enumerate(trajectory.pieces):
+        count = max(2, int(np.ceil(samples_per_second * piece.duration)) + 1)
+        points = _sample_basis(len(piece.control_points) - 1, count) @ piece.control_points
+        chunks.append(points if k == 0 else points[1:])   # a piece starts where the last ended
+    return np.concatenate(chunks)
+
+
 def polyline_segments(points: np.ndarray) -> np.ndarray:
     """(n, 3) points → (n-1, 2, 3) segments for add_line_segments."""
     return np.stack([points[:-1], points[1:]], axis=1)
-
-
-# ----------------------------------------------------------------------------------------------
-# Robot
-
-
-#: Visual meshes are decimated to at most this many triangles each (fast-simplification).
-MAX_FACES_PER_MESH = 1500
-
-
-class RobotView:
-    """The robot's visual meshes (Pinocchio visual model), posed with updateGeometryPlacements."""
-
-    def __init__(self, server: viser.ViserServer, robot: Robot, root: str = "/robot"):
-        import trimesh
-
-        self.server, self.robot, self.root = server, robot, root
-        self.data = robot.model.createData()       # our own Data: never shared with another thread
-        self.geometry_data = pin.GeometryData(robot.visual_model)
-        self.handles = []
-        cache: dict[str, trimesh.Trimesh] = {}
-        for index, geometry in enumerate(robot.visual_model.geometryObjects):
-            mesh = self._mesh(geometry, cache, trimesh)
-            if mesh is None:
-                self.handles.append(None)
-                continue
-            rgba = np.asarray(geometry.meshColor, dtype=float)
-            color = tuple(int(255 * c) for c in rgba[:3]) if rgba[3] > 0 and np.any(rgba[:3] > 0.25) else ROBOT_DEFAULT_COLOR
-            handle = server.scene.add_mesh_simple(
-                f"{root}/{index}_{geometry.name}", mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32),
-                color=color, flat_shading=False,
-            )
-            self.handles.append(handle)
-        self.q = None
-
-    @staticmethod
-    def _mesh(geometry, cache, trimesh):
-        path = getattr(geometry, "meshPath", "") or ""
-        scale = np.asarray(getattr(geometry, "meshScale", np.ones(3)), dtype=float)
-        if path and Path(path).exists():
-            if path not in cache:
-                mesh = trimesh.load(path, force="mesh")
-                if len(mesh.faces) > MAX_FACES_PER_MESH:  # G1 ships 290k faces: too many for software WebGL
-                    mesh = mesh.simplify_quadric_decimation(face_count=MAX_FACES_PER_MESH)
-                cache[path] = mesh
-            mesh = cache[path].copy()
-            mesh.apply_scale(scale)
-            return mesh
-        shape = geometry.geometry
-        name = type(shape).__name__
-        if name == "Box":
-            return trimesh.creation.box(extents=2.0 * np.asarray(shape.halfSide))
-        if name == "Sphere":
-            return trimesh.creation.icosphere(radius=float(shape.radius), subdivisions=2)
-        if name == "Cylinder":
-            return trimesh.creation.cylinder(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
-        if name == "Capsule":
-            return trimesh.creation.capsule(radius=float(shape.radius), height=2.0 * float(shape.halfLength))
-        return None
-
-    def pose(self, q: np.ndarray) -> None:
-        q = np.asarray(q, dtype=float)
-        self.q = q
-        pin.forwardKinematics(self.robot.model, self.data, q)
-        pin.updateGeometryPlacements(self.robot.model, self.data, self.robot.visual_model, self.geometry_data)
-        with self.server.atomic():
-            for handle, placement in zip(self.handles, self.geometry_data.oMg):
-                if handle is None:
-                    continue
-                handle.position = placement.translation.copy()
-                handle.wxyz = wxyz_from_rotation(placement.rotation)
-
-    def remove(self) -> None:
-        for handle in self.handles:
-            if handle is not None:
-                handle.remove()
-        self.handles = []
-
-
-def interpolate_configuration(model: pin.Model, times: np.ndarray, qs: np.ndarray, t: float) -> np.ndarray:
-    """q(t) from the dynamic knots, with pin.interpolate between neighbours."""
-    times = np.asarray(times, dtype=float)
-    if t <= times[0]:
-        return np.asarray(qs[0], dtype=float)
-    if t >= times[-1]:
-        return np.asarray(qs[-1], dtype=float)
-    k = int(np.searchsorted(times, t, side="right")) - 1
-    span = times[k + 1] - times[k]
-    alpha = 0.0 if span <= 0 else (t - times[k]) / span
-    return pin.interpolate(model, np.asarray(qs[k], dtype=float), np.asarray(qs[k + 1], dtype=float), alpha)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -158,8 +99,10 @@ class SceneView:
     server: viser.ViserServer
     plan: KinematicPlan | None = None
     robot_view: RobotView | None = None
+    ghost_view: RobotView | None = None     # the simulated robot (translucent), once a simulation is done
     regions: RegionView = None      # made in __post_init__
     trajectory_handles: dict[str, object] = field(default_factory=dict)
+    trajectory_keys: dict[str, tuple] = field(default_factory=dict)   # what each drawn polyline shows
     knot_handles: dict[str, object] = field(default_factory=dict)
     marker_handles: dict[str, object] = field(default_factory=dict)
     seed_handles: dict[int, object] = field(default_factory=dict)
@@ -206,43 +149,85 @@ class SceneView:
                 self.robot_view.remove()
             self.robot_view = RobotView(self.server, robot)
 
+    def show_ghost(self, robot: Robot | None, q: np.ndarray | None = None, stale: bool = False) -> None:
+        """The simulated robot at configuration q, translucent, grey when `stale` (robot None: remove it)."""
+        with self.lock:
+            if robot is None or q is None:
+                if self.ghost_view is not None:
+                    self.ghost_view.remove()
+                    self.ghost_view = None
+                return
+            if self.ghost_view is None or self.ghost_view.robot is not robot:
+                if self.ghost_view is not None:
+                    self.ghost_view.remove()
+                self.ghost_view = RobotView(self.server, robot, root="/simulated_robot", color=GHOST_COLOR, opacity=GHOST_OPACITY)
+            color = GHOST_STALE_COLOR if stale else GHOST_COLOR
+            if self.ghost_view.color != color:
+                self.ghost_view.set_color(color)
+                self.ghost_view.color = color
+            self.ghost_view.pose(q)
+
     # -- plan ---------------------------------------------------------------------------------
     def draw_plan(self, plan: KinematicPlan, sequence: MotionSequence, highlight: set[str] = frozenset()) -> None:
-        """Regions per frame, trajectories, region-change knots and targets of `plan`."""
+        """Regions per frame, trajectories, region-change knots and targets of `plan`. A warm re-plan
+        changes some frames only: an unchanged trajectory sends nothing, a changed one updates its
+        nodes' points (no new nodes)."""
         import time
 
         server = self.server
         with self.lock, server.atomic():
             self.plan = plan
             self.regions.draw(plan)
+            duration = plan.duration
             for frame in FRAMES:
-                color = FRAME_COLORS[frame]
-                trajectory = plan.trajectories[frame]
-                count = max(2, int(SAMPLES_PER_SECOND * plan.duration) + 1)
-                points = trajectory.position(np.linspace(0.0, plan.duration, count))
-                line_color = ERROR_COLOR if frame in highlight else color
-                self.trajectory_handles[frame] = server.scene.add_line_segments(
-                    f"/trajectories/{frame}", polyline_segments(points), colors=line_color, thickness=0.006 if frame not in highlight else 0.014
-                )
-                knots = [piece.t0 for previous, piece in zip(trajectory.pieces, trajectory.pieces[1:]) if piece.region != previous.region]
-                if knots:
-                    self.knot_handles[frame] = server.scene.add_point_cloud(
-                        f"/knots/{frame}", trajectory.position(knots).astype(np.float32), colors=color,
-                        point_size=0.035, point_shape="diamond",
-                    )
-                elif frame in self.knot_handles:
-                    self.knot_handles.pop(frame).remove()
+                self._draw_trajectory(frame, plan.trajectories[frame], duration)
+            self._style_trajectories(set(highlight))
             self._draw_targets(plan, sequence, highlight)
             self._draw_auto_seeds(plan)
-            self.highlighted_frames = set(highlight)
             self.draw_count += 1
             self.last_draw_at = time.perf_counter()
+
+    def _draw_trajectory(self, frame: str, trajectory, duration: float) -> None:
+        """The frame's polyline and its region-change knots, if the trajectory changed."""
+        key = (duration, trajectory_key(trajectory))
+        if self.trajectory_keys.get(frame) == key:
+            return
+        self.trajectory_keys[frame] = key
+        segments = polyline_segments(trajectory_polyline(trajectory)).astype(np.float32)
+        handle = self.trajectory_handles.get(frame)
+        if handle is not None and handle.points.shape == segments.shape:
+            handle.points = segments
+        else:
+            highlighted = frame in self.highlighted_frames
+            self.trajectory_handles[frame] = self.server.scene.add_line_segments(
+                f"/trajectories/{frame}", segments, colors=trajectory_color(frame, highlighted),
+                thickness=trajectory_thickness(highlighted))
+        knots = [piece.t0 for previous, piece in zip(trajectory.pieces, trajectory.pieces[1:]) if piece.region != previous.region]
+        points = trajectory.position(knots).astype(np.float32) if knots else None
+        handle = self.knot_handles.get(frame)
+        if points is None:
+            if handle is not None:
+                self.knot_handles.pop(frame).remove()
+        elif handle is not None and handle.points.shape == points.shape:
+            handle.points = points
+        else:
+            self.knot_handles[frame] = self.server.scene.add_point_cloud(
+                f"/knots/{frame}", points, colors=FRAME_COLORS[frame], point_size=0.035, point_shape="diamond")
+
+    def _style_trajectories(self, highlight: set[str]) -> None:
+        """Red and thicker for the named frames, their own colour for the others (only changes sent)."""
+        for frame, handle in self.trajectory_handles.items():
+            highlighted = frame in highlight
+            if highlighted != (frame in self.highlighted_frames) or handle.thickness != trajectory_thickness(highlighted):
+                handle.colors = np.asarray(trajectory_color(frame, highlighted), dtype=np.uint8)
+                handle.thickness = trajectory_thickness(highlighted)
+        self.highlighted_frames = set(highlight)
 
     def _draw_auto_seeds(self, plan: KinematicPlan) -> None:
         """The seeds the planner placed itself: small cubes in their frame's colour (the seeds of the
         Seeds tab are spheres); a click hands the seed to `on_auto_seed_click` (it becomes a user seed)."""
         auto = [s for s in plan.seeds if s.origin == "auto"]
-        key = tuple((s.frame, *np.round(s.point, 6)) for s in auto)
+        key = (tuple(s.frame for s in auto), np.round([s.point for s in auto], 6).tobytes())
         if key == self.auto_seed_key:     # a warm re-plan mostly keeps them: send nothing
             return
         self.auto_seed_key = key
@@ -267,7 +252,7 @@ class SceneView:
             if handle is None:
                 self.target_handles[name] = self.server.scene.add_box(name, dimensions=(0.03, 0.03, 0.03), color=color, position=target)
                 continue
-            if not np.allclose(handle.position, target):
+            if np.abs(np.asarray(handle.position) - target).max() > 1e-9:   # cheaper than np.allclose
                 handle.position = target
             if tuple(handle.color) != tuple(color):
                 handle.color = color
@@ -275,15 +260,7 @@ class SceneView:
     def highlight_error(self, frames: set[str]) -> None:
         """Mark the named frames' trajectories red (the last good plan stays drawn)."""
         with self.lock, self.server.atomic():
-            for frame, handle in list(self.trajectory_handles.items()):
-                color = ERROR_COLOR if frame in frames else FRAME_COLORS[frame]
-                if self.plan is not None:
-                    count = max(2, int(SAMPLES_PER_SECOND * self.plan.duration) + 1)
-                    points = self.plan.trajectories[frame].position(np.linspace(0.0, self.plan.duration, count))
-                    self.trajectory_handles[frame] = self.server.scene.add_line_segments(
-                        f"/trajectories/{frame}", polyline_segments(points), colors=color, thickness=0.014 if frame in frames else 0.006
-                    )
-            self.highlighted_frames = set(frames)
+            self._style_trajectories(set(frames))
 
     def draw_failed_leg(self, frame: str | None, start=None, goal=None, narrowest=None) -> None:
         """A leg whose region path failed: a dashed line from where the frame starts to its target and,
