@@ -117,11 +117,18 @@ def test_browser_session(served, tmp_path):
 PYTHON_REPR = r"[{}]|'\w+':|MappingProxyType|\d\.\d{5,}"
 
 
+def wait_for_gui(page, wb, timeout_ms: float) -> None:
+    """The page shows the control panel and the server holds a plan (not the status line's text:
+    that depends on what an earlier test of the module did last)."""
+    page.get_by_role("tab", name="Dynamics").wait_for(timeout=timeout_ms)
+    assert wb.session.result.ok, wb.status_text
+
+
 def open_workbench(browser, running, wb):
     page = browser.new_page(viewport={"width": 1100, "height": 700}, accept_downloads=True)
     page.goto(running.url)
     page.wait_for_selector("canvas", timeout=30_000)
-    page.get_by_text("plan ok").first.wait_for(timeout=30_000)
+    wait_for_gui(page, wb, 30_000)
     wait_until(lambda: len(wb.server.get_clients()) >= 1, 10.0, "the browser to connect")
     page.wait_for_timeout(3000)   # software WebGL: let the robot meshes arrive and render
     return page
@@ -134,6 +141,13 @@ def pick_tab(page, name: str) -> None:
     for kind in ("pointerdown", "mousedown", "pointerup", "mouseup", "click"):
         tab.dispatch_event(kind)
     page.wait_for_function("(name) => document.querySelector(`[role=tab][title='${name}']`).ariaSelected === 'true'", arg=name)
+
+
+def run_dynamics(page) -> None:
+    """Press Run dynamics in the Dynamics tab and wait until the job is done."""
+    pick_tab(page, "Dynamics")
+    page.get_by_role("button", name="Run dynamics").dispatch_event("click")
+    page.get_by_text("dynamic job done").first.wait_for(timeout=180_000)
 
 
 def panel_text(page, button: str) -> str:
@@ -158,9 +172,7 @@ def test_dynamics_summary_is_short_and_an_edit_keeps_stale_results_out_of_the_ex
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         try:
             page = open_workbench(browser, running, wb)
-            pick_tab(page, "Dynamics")
-            page.get_by_role("button", name="Run dynamics").dispatch_event("click")
-            page.get_by_text("dynamic job done").first.wait_for(timeout=180_000)
+            run_dynamics(page)
             page.wait_for_timeout(500)
             text = panel_text(page, "Run dynamics")
             assert "tracking RMS" in text and "iterations" in text, text
@@ -214,7 +226,7 @@ def test_tabs_fit_one_row_and_picking_a_segment_opens_its_moving_frames(served):
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(running.url)
-            page.get_by_text("plan ok").first.wait_for(timeout=60_000)
+            wait_for_gui(page, wb, 60_000)
             rows = page.evaluate("() => new Set([...document.querySelectorAll('[role=tab]')].map(t => Math.round(t.getBoundingClientRect().top))).size")
             assert page.get_by_role("tab").count() == 6 and rows == 1, f"{rows} rows of tabs"
             assert {f: folder_open(page, f"Frame {f}") for f in FRAMES} == {f: f in ("T", "LH") for f in FRAMES}
@@ -240,9 +252,7 @@ def test_simulate_shows_its_verdict_and_the_ghost(served):
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         try:
             page = open_workbench(browser, running, wb)
-            pick_tab(page, "Dynamics")
-            page.get_by_role("button", name="Run dynamics").dispatch_event("click")
-            page.get_by_text("dynamic job done").first.wait_for(timeout=180_000)
+            run_dynamics(page)
             simulate = page.get_by_role("button", name="Simulate", exact=True)
             wait_until(lambda: simulate.is_enabled(), 10.0, "Simulate to be offered")
             simulate.dispatch_event("click")
