@@ -70,5 +70,7 @@ def quick_simulation(dynamic, robot, scene, options, progress, cancel):
 
     for percent in (25, 50, 75, 100):
         progress(percent, percent / 100.0 * float(dynamic.t[-1]), 0.0)
-    return SimulatedMotion(t=np.asarray(dynamic.t), q=np.asarray(dynamic.q), crossed=False, fell=0.5 * float(dynamic.t[-1]),
-                           status="fell", wall_seconds=0.01)
+    t = np.asarray(dynamic.t)
+    return SimulatedMotion(t=t, q=np.asarray(dynamic.q), crossed=False, fell=0.5 * float(t[-1]), status="fell", wall_seconds=0.01,
+                           tracking={"T": 0.01 * t / t[-1], "LF": np.zeros(len(t))},
+                           force={"LF": np.full(len(t), 150.0)}, planned_force={"LF": np.full(len(t), 160.0)})

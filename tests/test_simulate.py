@@ -106,6 +106,26 @@ def test_short_rollout_stays_upright(stepped):
     assert abs(rollout.time[-1] - plan.duration) < 2 * rollout.timestep
 
 
+def test_workbench_series_are_the_rollouts_tracking_and_forces(stepped, robots):
+    """The workbench's plots of a simulation (workbench.simulate_job.trace_series, at the ghost's 50 Hz):
+    tracking errors no larger than the summary's maxima, and while both soles stand the measured
+    forces carry the robot's weight."""
+    from workbench.simulate_job import GHOST_RATE_HZ, trace_series
+
+    plan, rollout, summary, _ = stepped
+    times = np.arange(0.0, rollout.time[-1], 1.0 / GHOST_RATE_HZ)
+    series = trace_series(rollout.trace, times)
+    assert set(series["tracking"]) == set(summary.tracking_max_m) and {"LF", "RF"} <= set(series["force"])
+    for frame, error in series["tracking"].items():
+        assert np.all(np.isfinite(error)) and np.max(error) <= summary.tracking_max_m[frame] + 1e-9, frame
+    weight = pin.computeTotalMass(robots("g1").model) * 9.81
+    standing = (times > 0.2) & (times < 0.5)     # the first segment: weight shifting on both soles
+    feet = series["force"]["LF"][standing] + series["force"]["RF"][standing]
+    assert np.all(np.abs(feet - weight) < 0.15 * weight), (feet.min(), feet.max(), weight)
+    planned = series["planned_force"]["LF"][standing] + series["planned_force"]["RF"][standing]
+    assert np.all(np.abs(planned - weight) < 0.15 * weight)
+
+
 def test_record_replays_exactly_from_model_xml(stepped):
     """From mj_resetData of the written model.xml, qpos[0], qvel[0] and ctrl[k] one mj_step at a
     time reproduce every recorded state (MuJoCo is deterministic on one machine)."""

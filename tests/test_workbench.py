@@ -466,6 +466,11 @@ def test_simulate_runs_on_the_current_dynamic_result_and_goes_stale_after_an_edi
     dynamic = wb.dynamics.result
     assert wb.simulation.source is dynamic and not wb.simulation.stale
     assert f"fell at t = {0.5 * dynamic.t[-1]:.2f} s" in wb.status_text and "DID NOT CROSS" in wb.simulation.text.content
+    plots = wb.simulation.plots   # the job's series crossed the worker's JSON: tracking in cm, forces measured and planned
+    assert plots.tracking.visible and [s["label"] for s in plots.tracking.series] == ["t (s)", "T", "LF"]
+    assert np.allclose(plots.tracking.data[1], 1.0 * dynamic.t / dynamic.t[-1]) and np.allclose(plots.tracking.data[0], dynamic.t)
+    assert [s["label"] for s in plots.forces.series] == ["t (s)", "LF MuJoCo", "LF plan"] and "dash" in plots.forces.series[2]
+    assert np.allclose(plots.forces.data[1], 150.0) and np.allclose(plots.forces.data[2], 160.0)
     wb.time_slider.value = 2.0
     ghost = wb.view.ghost_view
     assert ghost is not None and ghost.color == GHOST_COLOR

@@ -1,5 +1,6 @@
 """uPlot panels of the dynamic result (a DynamicPlan): torques against their limits, contact forces
-with the friction margin, and cost per iteration."""
+with the friction margin, and cost per iteration; and of a simulation (a SimulatedMotion): each
+frame's tracking error, contact forces measured against planned."""
 
 from __future__ import annotations
 
@@ -120,3 +121,42 @@ class Plots:
                                **({"dash": [5, 3]} if dashed else {})})
             self.forces.series = tuple(series)
             self.forces.data = data
+
+
+def simulation_series(motion) -> tuple[tuple[dict, ...], tuple, tuple[dict, ...], tuple]:
+    """(series, data) of the tracking plot (cm, per planned frame) and of the force plot (N, per
+    contact frame: measured solid, planned dashed) of a SimulatedMotion, at its times t (s)."""
+    t = np.asarray(motion.t, dtype=float)
+    tracking = [{"label": "t (s)"}] + [{"label": f, "stroke": _css(FRAME_COLORS.get(f, (0, 0, 0))), "width": 2}
+                                       for f in motion.tracking]
+    tracking_data = (t, *(100.0 * np.asarray(v, dtype=float) for v in motion.tracking.values()))
+    forces, force_data = [{"label": "t (s)"}], [t]
+    for frame, measured in motion.force.items():
+        stroke = _css(FRAME_COLORS.get(frame, (0, 0, 0)))
+        forces += [{"label": f"{frame} MuJoCo", "stroke": stroke, "width": 2},
+                   {"label": f"{frame} plan", "stroke": stroke, "width": 1, "dash": [5, 3]}]
+        force_data += [np.asarray(measured, dtype=float),
+                       np.asarray(motion.planned_force.get(frame, np.zeros(len(t))), dtype=float)]
+    return tuple(tracking), tuple(tracking_data), tuple(forces), tuple(force_data)
+
+
+class SimulationPlots:
+    """The simulation's two uPlot panels, in the folder being built; hidden until a simulation is shown."""
+
+    def __init__(self, gui):
+        common = {"scales": NUMERIC_X, "legend": LEGEND, "aspect": 1.6, "visible": False}
+        self.tracking = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=({"label": "t (s)"}, {"label": "none yet"}),
+                                      title="Simulated − planned frame (cm)", axes=axes("t (s)", "cm"), **common)
+        self.forces = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=({"label": "t (s)"}, {"label": "none yet"}),
+                                    title="Contact force: MuJoCo, plan (dashed)", axes=axes("t (s)", "N"), **common)
+
+    def show(self, motion) -> None:
+        tracking, tracking_data, forces, force_data = simulation_series(motion)
+        if len(tracking) > 1:
+            self.tracking.series, self.tracking.data = tracking, tracking_data
+        if len(forces) > 1:
+            self.forces.series, self.forces.data = forces, force_data
+        self.tracking.visible, self.forces.visible = len(tracking) > 1, len(forces) > 1
+
+    def hide(self) -> None:
+        self.tracking.visible = self.forces.visible = False

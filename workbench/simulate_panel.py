@@ -1,7 +1,7 @@
 """The Simulate part of the Dynamics tab: the current dynamic result replayed in MuJoCo under the
 whole-body controller (workbench.simulate_job) as a background job in a worker process
-(workbench.jobs, the dynamic job's machinery), its progress and verdict, and the simulated robot for
-the ghost that follows the time slider.
+(workbench.jobs, the dynamic job's machinery), its progress and verdict, the simulated robot for
+the ghost that follows the time slider, and plots of its tracking errors and contact forces.
 
 The simulation belongs to the dynamic result it was run on (`source`): after an edit, or a new
 dynamic result, it is stale (the text says so and the ghost turns grey). Simulate is offered only
@@ -16,6 +16,7 @@ from typing import Callable
 from .dynamic_summary import BAD, BUSY, GOOD, STALE, badge
 from .guard import guarded
 from .jobs import ACTIVE, DynamicJob, JobRequest, JobState, JobStatus
+from .plots import SimulationPlots
 from .simulate_job import TARGET, SimulatedMotion
 
 NO_SIMULATION = "No simulation yet: run dynamics, then Simulate."
@@ -39,6 +40,7 @@ class SimulatePanel:
             self.cancel_button = gui.add_button("Cancel simulation", icon="player-stop", color="red", disabled=True)
             self.cancel_button.on_click(lambda _: self.on_cancel())
             self.text = gui.add_markdown(NO_SIMULATION)
+            self.plots = SimulationPlots(gui)
 
     def set_status(self, text: str, error: bool = False) -> None:
         self.host.set_status(text, error=error)
@@ -72,6 +74,7 @@ class SimulatePanel:
     def clear(self) -> None:
         """Robot or scene replaced: the simulation no longer applies."""
         self.result = None
+        self.plots.hide()
         self.refresh()
 
     def close(self) -> None:
@@ -112,6 +115,7 @@ class SimulatePanel:
         if state.status is JobStatus.DONE:
             self.result, self.source = state.result, self._job_source
             self.on_result(self.result)          # the ghost first, then the verdict that points at it
+            self.plots.show(self.result)
             self.set_status(f"{badge('CROSSED', GOOD) if self.result.crossed else badge('DID NOT CROSS', BAD)} "
                             f"simulation: {self.result.verdict()}", error=not self.result.crossed)
         elif state.status is JobStatus.CANCELLED:

@@ -111,6 +111,11 @@ def _slip(trace) -> dict:
     return out
 
 
+def tracking_errors(trace) -> dict[str, np.ndarray]:
+    """Per planned frame, its distance (m) from the planned position at each controller tick."""
+    return {f: np.linalg.norm(trace.positions[f] - trace.planned_positions[f], axis=1) for f in trace.positions}
+
+
 def summarise(rollout, plan, robot, scene) -> Summary:
     trace = rollout.trace
     data = robot.create_data()
@@ -125,7 +130,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     finished = rollout.status == "finished" and rollout.fell is None
     past = base_x > beyond and all(x > beyond for x in feet_x.values()) if torso[1] >= torso[0] else True
     crossed = bool(finished and past and tilt <= UPRIGHT_TILT and drop <= UPRIGHT_DROP)
-    error = {f: np.linalg.norm(trace.positions[f] - trace.planned_positions[f], axis=1) for f in trace.positions}
+    error = tracking_errors(trace)
     force_error, force_planned = {}, {}
     for frame in FEET + HANDS:
         planned = trace.planned_force[frame]
