@@ -197,9 +197,11 @@ def read_obstacle(fields: Fields, base: Path) -> Obstacle:
     kind = fields.string("kind")
     if kind not in OBSTACLE_KINDS:
         raise fields.error("kind", f"unknown obstacle kind {kind!r} (expected one of: {', '.join(OBSTACLE_KINDS)})")
+    ball = None
     if kind == "box":
         fields.reject_unknown({"name", "kind", "center", "size", "rpy"})
         vertices = box_vertices(fields)
+        ball = (fields.vector("center", 3), float(np.min(fields.vector("size", 3))) / 2.0)   # exact for a box
     elif kind == "polytope":
         fields.reject_unknown({"name", "kind", "vertices"})
         vertices = fields.matrix("vertices", 3, MAX_VERTICES)
@@ -211,6 +213,8 @@ def read_obstacle(fields: Fields, base: Path) -> Obstacle:
         polytope = Polytope.from_vertices(vertices)
     except ValueError as error:
         raise fields.error(field, f"obstacle {name!r}: {error}") from None
+    if ball is not None:
+        object.__setattr__(polytope, "chebyshev", ball)   # Polytope.chebyshev without its LP
     _, radius = polytope.chebyshev
     if not 2 * radius >= MIN_OBSTACLE_THICKNESS:
         raise fields.error(field, f"obstacle {name!r} is {1e3 * max(2 * radius, 0.0):.2g} mm thick, "

@@ -491,3 +491,16 @@ def test_inflated_mesh_obstacle_keeps_its_shape_offset(tmp_path):
 def test_negative_inflation_is_rejected():
     with pytest.raises(ValueError):
         load_scene("knee_knocker").inflated(-0.01)
+
+
+def test_a_box_obstacle_knows_its_inscribed_ball_as_the_lp_finds_it():
+    from planner_core.geometry import chebyshev_ball
+    from planner_core.scene import read_obstacle
+    from planner_core.spec import Fields
+
+    table = {"name": "tilted", "kind": "box", "center": [0.3, -0.2, 0.5], "size": [0.4, 0.12, 0.9], "rpy": [0.3, -0.2, 0.7]}
+    obstacle = read_obstacle(Fields(table, "env.toml", "obstacles[0]"), Path("."))
+    centre, radius = obstacle.polytope.chebyshev
+    _, solved = chebyshev_ball(obstacle.A, obstacle.b)
+    assert radius == pytest.approx(solved, abs=1e-9) and radius == pytest.approx(0.06)
+    assert np.all(obstacle.A @ centre + radius <= obstacle.b + 1e-9)
