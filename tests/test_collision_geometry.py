@@ -79,19 +79,21 @@ def test_planned_hand_frame_off_its_patch_normal_is_refused(tmp_path):
     assert "contact_patches" in str(error.value.field) and "normal line" in error.value.problem
 
 
-#: Robots whose profiles give their hands contact patches (ergoCub's crossing does not converge with
-#: them yet: its hands still touch at their planned frames).
-WITH_PATCHES = ["g1", "valkyrie"]
+#: Robots whose profiles give their hands contact patches, and the side their patch normals face
+#: when standing: G1's (back of the hand) and Valkyrie's (forearm) outwards, ergoCub's (its palms'
+#: heel pads) towards the body.
+WITH_PATCHES = ["g1", "valkyrie", "ergocub"]
+STANDING_SIDE = {"g1": 1.0, "valkyrie": 1.0, "ergocub": -1.0}
 
 
 @pytest.mark.parametrize("name", WITH_PATCHES)
-def test_patch_normals_face_sideways_out_when_standing(name):
+def test_patch_normals_face_sideways_when_standing(name):
     robot = _robot(name)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, robot.q0)
     for hand, side in (("LH", 1.0), ("RH", -1.0)):
         M = data.oMf[robot.contact_frame_id(hand)]
-        assert side * M.rotation[1, 2] > 0.9                              # outward normal along ±y
+        assert STANDING_SIDE[name] * side * M.rotation[1, 2] > 0.9        # normal along ±y, out or in
         depth = data.oMf[robot.frame_ids[hand]].translation - M.translation
         assert np.allclose(depth, -robot.hand_patches[hand].depth * M.rotation[:, 2], atol=1e-9)
 
