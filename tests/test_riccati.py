@@ -83,8 +83,8 @@ def test_backward_pass_matches_crocoddyl(problem, kind, feasible):
 def test_a_few_iterations_follow_crocoddyl(problem):
     """Three iterations from the guess: the same step lengths and the same costs up to rounding (the
     rollouts are Crocoddyl's; the backward pass is compiled with FMA, which rounds otherwise, and the
-    iterations amplify it: 1e-10 at the first cost, 1.8e-8 at the third on a Xeon with AVX-512 here,
-    against 1e-3 and more for a wrong gain or regularisation)."""
+    iterations amplify it: 1e-10 at the first cost, 1.8e-8 at the third on a Xeon with AVX-512 here;
+    the step lengths, which a wrong gain or regularisation changes, must match exactly)."""
     dp, xs, us = problem
     runs = []
     for solver in (crocoddyl.SolverBoxFDDP(dp.problem), _riccati.SolverBoxFDDP(dp.problem)):
