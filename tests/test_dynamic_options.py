@@ -115,7 +115,7 @@ def test_the_packaged_profiles_load_their_options(robot_path):
     assert ergocub.collision.margin == 0.03 and ergocub.discretisation.dt == 0.07 and ergocub.weights.velocity == 50
     valkyrie = DynamicOptions.for_robot(load_robot("valkyrie", search_path=robot_path))
     assert set(valkyrie.model.locked_joints) == {"lowerNeckPitch", "neckYaw", "upperNeckPitch"}
-    assert valkyrie.collision.samples == 2 and valkyrie.weights.joint_limits == 1e6
+    assert valkyrie.collision.samples == 3 and valkyrie.solver.method == "fddp" and valkyrie.weights.joint_limits == 1e6
     g1 = DynamicOptions.for_robot(load_robot("g1"))
     assert g1.model.locked_joints == () and g1.collision.margin == DynamicOptions().collision.margin
 
