@@ -32,8 +32,8 @@ its points (its imports and G1 loaded before its clock starts). Prints each run'
 and the median ratio one / two, the most the sweep's 2-worker / 1-worker ratio can reach here.
 
 Dynamic: environments/sweeps/g1_knee_knocker_dynamic.sweep.toml (6 points) on 2 workers × 1 thread,
-then each point planned alone here (plan_kinematic, plan_dynamic with the point's options at the
-default threads, verify_dynamic): statuses and iteration counts side by side.
+then each point planned alone here (plan_kinematic, plan_dynamic with the point's options on the
+workers' one thread, verify_dynamic): statuses and iteration counts side by side.
 """
 
 from __future__ import annotations
@@ -195,8 +195,9 @@ def bench_ceiling(rounds: int, out: Path) -> dict:
     return {"runs": runs, "ratio_1_over_2": [round(x, 2) for x in ratios], "median_ratio": round(statistics.median(ratios), 2)}
 
 
-def single_dynamic(folder: Path, dynamic_settings) -> dict:
-    """One point planned alone, in this process, with the default thread count."""
+def single_dynamic(folder: Path, dynamic_settings, threads: int) -> dict:
+    """One point planned alone, in this process, on `threads` threads (the sweep's workers' count:
+    the paired line search of 2 threads rounds differently from 1, see `solver.threads`)."""
     from planner_core.dynamic import DynamicOptions, plan_dynamic
     from planner_core.errors import PlannerError
     from planner_core.kinematic import plan_kinematic
@@ -213,7 +214,8 @@ def single_dynamic(folder: Path, dynamic_settings) -> dict:
         kinematic = plan_kinematic(scene, robot, sequence)
     except PlannerError as error:
         return {"status": f"kinematic {type(error).__name__}"}
-    plan = plan_dynamic(kinematic, robot, scene, options=apply_dynamic(DynamicOptions.for_robot(robot), dynamic_settings))
+    options = apply_dynamic(DynamicOptions.for_robot(robot), dynamic_settings).updated({"solver.threads": threads})
+    plan = plan_dynamic(kinematic, robot, scene, options=options)
     if plan.report.status != "converged":
         return {"status": "solver_failure", "iterations": plan.report.iterations}
     report = verify_dynamic(plan, robot, scene, targets=contact_targets(kinematic))
@@ -234,7 +236,7 @@ def bench_dynamic(out: Path) -> dict:
     points = {p.id: build_inputs(spec, p, folder.resolve(), {}) for p in design_points(spec)}
     compared = []
     for row in rows:
-        alone = single_dynamic(folder / "points" / row["point"], points[row["point"]].dynamic)
+        alone = single_dynamic(folder / "points" / row["point"], points[row["point"]].dynamic, run.threads)
         sweep_status = row["dynamic.status"] if row["kinematic.status"] == "feasible" else f"kinematic {row['kinematic.status']}"
         compared.append({"point": row["point"], **{p.name: row[p.name] for p in spec.parameters},
                          "sweep": sweep_status, "sweep_reason": row["dynamic.reason"],

@@ -215,7 +215,7 @@ class SolverOptions(Validated):
     initial_guess: str = choice("ik", ("ik", "static", "best"), "ik (IK of the Bézier references), static (standing pose), best (both)")
     max_iterations: int = number(300, 1, 100_000, "iteration budget, the warm-up's included", integer=True)
     time_limit_s: float = number(600.0, 0.0, 86_400.0, "s: wall-time budget, checked after every iteration", open_low=True)
-    threads: int = number(2, 1, 256, "Crocoddyl's OpenMP threads over the nodes (the iterates do not depend on it)", integer=True)
+    threads: int = number(2, 1, 256, "Crocoddyl's OpenMP threads over the nodes (the iterates depend on it only by rounding: 2 threads pair the line search's rollouts, compiled with FMA)", integer=True)
     stop_threshold: float = number(1e-5, 0.0, 1e3, "FDDP's own stop (th_stop): absolute expected improvement")
     regularisation_growth: float = number(1e3, 1.0, 1e6, "factor FDDP's regularisation grows by after a step of at most 1 %", open_low=True)
     relative_stop: float = number(2e-3, 0.0, 1.0, "stop at a feasible iterate whose expected improvement is below this × cost (0: off)", open_high=True)
