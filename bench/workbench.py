@@ -4,7 +4,11 @@
 
 first_plan: `mcplan serve` in a subprocess (it prints its URL once the first plan is computed and
 drawn); from that line to the GUI's tabs, then to the first plan's status ("plan ok"), shown in a
-chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. bare_viser_url_to_text_shown_s:
+chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. The page gets the
+status and panels before the scene (workbench/replay.py), so the status shows first:
+url_to_scene_drawn_s is the 3-D scene's time, to the first frame issuing >= 60 WebGL draw calls (the
+robot's 35 meshes and the environment's 23 among them; viser's empty scene issues < 15), counted
+once the page's next animation frame runs (that frame's GPU work done). bare_viser_url_to_text_shown_s:
 the same for a viser server with one text line and no scene, in the same browser: the floor (loading
 viser's client and opening its websocket).
 edit_to_draw_ms: from a target edit (the LH target of segment 1 moved by ±2 cm through its GUI
@@ -43,6 +47,23 @@ import numpy as np  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+#: Draw calls in one frame that mean the workbench's scene (robot and environment) was drawn.
+SCENE_DRAWS = 60
+#: Page script: counts drawElements calls per animation frame; marks the first frame with
+#: SCENE_DRAWS or more, then the frame after it (window.__mcplanSceneDrawn, performance.now() ms).
+COUNT_DRAWS = """(() => {
+  let draws = 0, last = 0;
+  for (const proto of [WebGL2RenderingContext.prototype, WebGLRenderingContext.prototype]) {
+    const draw = proto.drawElements;
+    proto.drawElements = function (...args) { draws++; return draw.apply(this, args); };
+  }
+  const frame = () => {
+    if (draws - last >= %d) { requestAnimationFrame(() => { window.__mcplanSceneDrawn = performance.now(); }); return; }
+    last = draws;
+    requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+})();""" % SCENE_DRAWS
 SEQUENCE = "g1_knee_knocker"
 
 
@@ -71,8 +92,9 @@ def first_plan() -> dict:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)   # open before, as a user's is
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.add_init_script(COUNT_DRAWS)
             out = served_first_plan(page, port, [sys.executable, "-m", "workbench.cli", "serve", SEQUENCE, "--port", str(port),
-                                                 "--no-token"], tab="Sequence")
+                                                 "--no-token"], tab="Sequence", scene=True)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             bare = served_first_plan(page, port + 1, [sys.executable, "-c", BARE_VISER, str(port + 1)])
             out["bare_viser_url_to_text_shown_s"] = bare["url_to_plan_shown_s"]
@@ -81,8 +103,9 @@ def first_plan() -> dict:
             browser.close()
 
 
-def served_first_plan(page, port: int, command: list[str], tab: str | None = None) -> dict:
-    """Start `command` (it prints its URL), open the URL: seconds to the tab `tab`, then to "plan ok"."""
+def served_first_plan(page, port: int, command: list[str], tab: str | None = None, scene: bool = False) -> dict:
+    """Start `command` (it prints its URL), open the URL: seconds to the tab `tab`, then to "plan ok",
+    then (`scene`) to the scene drawn (COUNT_DRAWS)."""
     started = time.perf_counter()
     server = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -101,9 +124,13 @@ def served_first_plan(page, port: int, command: list[str], tab: str | None = Non
         gui = time.perf_counter()
         page.get_by_text("plan ok").first.wait_for(timeout=120_000)
         shown = time.perf_counter()
-        return {"start_to_url_s": round(announced - started, 2), "url_to_gui_shown_s": round(gui - announced, 2),
-                "url_to_plan_shown_s": round(shown - announced, 2),
-                "bar_s": 1.5, "bar_met": shown - announced <= 1.5}
+        out = {"start_to_url_s": round(announced - started, 2), "url_to_gui_shown_s": round(gui - announced, 2),
+               "url_to_plan_shown_s": round(shown - announced, 2),
+               "bar_s": 1.5, "bar_met": shown - announced <= 1.5}
+        if scene:
+            page.wait_for_function("window.__mcplanSceneDrawn !== undefined", timeout=120_000)
+            out["url_to_scene_drawn_s"] = round(time.perf_counter() - announced, 2)
+        return out
     finally:
         server.terminate()
         server.wait(10)
@@ -195,7 +222,8 @@ def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool =
     wb = build_app(server, session)
     try:
         session.wait_for(0, 60.0)
-        out["edit_to_draw_ms"] = edits(wb, session, edit_count)
+        if edit_count:
+            out["edit_to_draw_ms"] = edits(wb, session, edit_count)
         if with_dynamic:
             if wb.dynamics.spare is not None:
                 wb.dynamics.spare.ready.wait(120.0)    # its preload must not overlap the script's solve
