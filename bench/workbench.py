@@ -4,7 +4,11 @@
 
 first_plan: `mcplan serve` in a subprocess (it prints its URL once the first plan is computed and
 drawn); from that line to the GUI's tabs, then to the first plan's status ("plan ok"), shown in a
-chromium (Playwright) opened beforehand. Bar (issue 22): plan shown <= 1.5 s. The page gets the
+chromium (Playwright) opened beforehand. url_to_plan_shown_s is Playwright's visibility wait, begun
+once the tabs showed: each wait polls on the page's main thread, so it also waits out any long task
+after the text appeared. url_to_plan_in_dom_s and url_to_plan_painted_s are stamped in the page
+(MARK_TEXT): "plan ok" in the DOM, then the first task after the next animation frame (the page has
+painted since). Bar (issue 22): plan painted <= 1.5 s. The page gets the
 status and panels before the scene (workbench/replay.py), so the status shows first:
 url_to_scene_drawn_s is the 3-D scene's time, to the first frame issuing >= 60 WebGL draw calls (the
 robot's 35 meshes and the environment's 23 among them; viser's empty scene issues < 15), counted
@@ -64,6 +68,18 @@ COUNT_DRAWS = """(() => {
   };
   requestAnimationFrame(frame);
 })();""" % SCENE_DRAWS
+#: Page script: when "plan ok" enters the DOM (window.__mcplanTextInDom) and the first task after the
+#: next animation frame (window.__mcplanTextPainted: a rendering update, paint included, has run
+#: since), performance.now() ms.
+MARK_TEXT = """(() => {
+  const watch = new MutationObserver(() => {
+    if (window.__mcplanTextInDom === undefined && (document.body.innerText || "").includes("plan ok")) {
+      window.__mcplanTextInDom = performance.now();
+      requestAnimationFrame(() => setTimeout(() => { window.__mcplanTextPainted = performance.now(); }, 0));
+    }
+  });
+  document.addEventListener("DOMContentLoaded", () => watch.observe(document.body, {childList: true, subtree: true, characterData: true}));
+})();"""
 SEQUENCE = "g1_knee_knocker"
 
 
@@ -98,6 +114,7 @@ def first_plan() -> dict:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             bare = served_first_plan(page, port + 1, [sys.executable, "-c", BARE_VISER, str(port + 1)])
             out["bare_viser_url_to_text_shown_s"] = bare["url_to_plan_shown_s"]
+            out["bare_viser_url_to_text_painted_s"] = bare["url_to_plan_painted_s"]
             return out
         finally:
             browser.close()
@@ -106,6 +123,7 @@ def first_plan() -> dict:
 def served_first_plan(page, port: int, command: list[str], tab: str | None = None, scene: bool = False) -> dict:
     """Start `command` (it prints its URL), open the URL: seconds to the tab `tab`, then to "plan ok",
     then (`scene`) to the scene drawn (COUNT_DRAWS)."""
+    page.add_init_script(MARK_TEXT)
     started = time.perf_counter()
     server = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -115,7 +133,7 @@ def served_first_plan(page, port: int, command: list[str], tab: str | None = Non
             if found:
                 url = found.group(1)
                 break
-        announced = time.perf_counter()
+        announced, announced_epoch = time.perf_counter(), time.time()
         if url is None:
             raise RuntimeError("mcplan serve exited without printing its URL")
         page.goto(url)
@@ -124,9 +142,13 @@ def served_first_plan(page, port: int, command: list[str], tab: str | None = Non
         gui = time.perf_counter()
         page.get_by_text("plan ok").first.wait_for(timeout=120_000)
         shown = time.perf_counter()
+        page.wait_for_function("window.__mcplanTextPainted !== undefined", timeout=120_000)
+        origin = page.evaluate("performance.timeOrigin") / 1e3 - announced_epoch     # page clock -> s after the URL
+        painted = origin + page.evaluate("window.__mcplanTextPainted") / 1e3
         out = {"start_to_url_s": round(announced - started, 2), "url_to_gui_shown_s": round(gui - announced, 2),
                "url_to_plan_shown_s": round(shown - announced, 2),
-               "bar_s": 1.5, "bar_met": shown - announced <= 1.5}
+               "url_to_plan_in_dom_s": round(origin + page.evaluate("window.__mcplanTextInDom") / 1e3, 2),
+               "url_to_plan_painted_s": round(painted, 2), "bar_s": 1.5, "bar_met": painted <= 1.5}
         if scene:
             page.wait_for_function("window.__mcplanSceneDrawn !== undefined", timeout=120_000)
             out["url_to_scene_drawn_s"] = round(time.perf_counter() - announced, 2)
