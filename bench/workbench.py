@@ -8,9 +8,7 @@ chromium (Playwright) opened beforehand. url_to_plan_shown_s is Playwright's vis
 once the tabs showed: each wait polls on the page's main thread, so it also waits out any long task
 after the text appeared. url_to_plan_in_dom_s and url_to_plan_painted_s are stamped in the page
 (MARK_TEXT): "plan ok" in the DOM, then the first task after the next animation frame (the page has
-painted since). Bar (issue 22): plan painted <= 1.5 s. The page gets the
-status and panels before the scene (workbench/replay.py), so the status shows first:
-url_to_scene_drawn_s is the 3-D scene's time, to the first frame issuing >= 60 WebGL draw calls (the
+painted since). Bar (issue 22): plan painted <= 1.5 s. url_to_scene_drawn_s is the 3-D scene's time, to the first frame issuing >= 60 WebGL draw calls (the
 robot's 35 meshes and the environment's 23 among them; viser's empty scene issues < 15), counted
 once the page's next animation frame runs (that frame's GPU work done). bare_viser_url_to_text_shown_s:
 the same for a viser server with one text line and no scene, in the same browser: the floor (loading
