@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from .errors import SpecError
 from .geometry import Polytope, frozen_array
 from .spec import Fields, read_bytes, read_toml, shown
+from .surfaces import surface_obstacle
 
 OBSTACLE_KINDS = ("box", "polytope", "mesh")
 #: Heights (m) above the start xy that must be free: the robot stands there.
@@ -171,6 +172,7 @@ def scene_from_table(table: dict, path: Path) -> Scene:
         seeds=tuple(read_seed(fields) for fields in root.tables("seeds", MAX_SEEDS)),
     )
     check_start(scene, root)
+    check_surfaces(scene, root)
     for i, seed in enumerate(scene.seeds):
         check_seed(scene, seed, where=path, field=f"seeds[{i}].point")
     return scene
@@ -303,6 +305,31 @@ def check_start(scene: Scene, root: Fields) -> None:
                     root.where, "start.xy",
                     f"the robot's start {scene.start.xy.tolist()} is inside obstacle {obstacle.name!r}",
                 )
+
+
+#: How far (m) an obstacle may reach behind a surface on none of its faces (an unbounded floor): mesh
+#: obstacles resting on the ground have vertices a fraction of a millimetre below it.
+FLOOR_TOLERANCE = 1e-3
+
+
+def check_surfaces(scene: Scene, root: Fields) -> None:
+    """Every surface lies on a face of an obstacle (surfaces.surface_obstacle) or is an unbounded floor
+    that no obstacle reaches behind: a plane through an obstacle's edge or interior (a round rail's
+    top line) would be taken for a floor under everything, and its obstacle for one not touched."""
+    for i, surface in enumerate(scene.surfaces):
+        if surface_obstacle(scene, surface) is not None:
+            continue
+        behind = [(float(np.max(surface.distance(o.vertices))), -float(np.min(surface.distance(o.vertices))), o.name)
+                  for o in scene.obstacles]
+        behind = [b for b in behind if b[1] > FLOOR_TOLERANCE]
+        if behind:
+            _, depth, name = max(behind)   # the obstacle nearest the plane: the one it was meant to lie on
+            raise SpecError(
+                root.where, f"surfaces[{i}].point",
+                f"surface {surface.name!r} lies on no face of an obstacle (at least 3 vertices in its plane, "
+                f"the obstacle behind it), so it is an unbounded floor, but obstacle {name!r} reaches "
+                f"{depth:.4f} m behind it: put the surface on a face of the obstacle it belongs to",
+            )
 
 
 def check_seed(scene: Scene, seed: np.ndarray, where, field: str, what: str = "seed") -> None:

@@ -71,6 +71,16 @@ def test_packaged_environment_loads_with_consistent_obstacles(name):
         assert scene.obstacle_containing(seed) is None
 
 
+def test_high_step_rail_top_lies_on_the_rails_top_face():
+    from planner_core.surfaces import surface_face, surface_obstacle
+
+    scene = load_scene("high_step_rail")
+    surface = scene.surface("rail_top")
+    assert scene.obstacles[surface_obstacle(scene, surface)].name == "rail"
+    face = surface_face(scene, surface)
+    assert len(face) == 4 and np.ptp(face[:, 1]) == pytest.approx(0.0332, abs=1e-4)   # 3.3 cm wide
+
+
 def test_packaged_names_are_the_files_present():
     assert sorted(p.stem for p in environments_dir().glob("*.toml")) == sorted(PACKAGED)
 
@@ -267,6 +277,12 @@ BAD_FILES = {
     "domain_upper_below_lower": (edited("upper = [1.0, 1.0, 2.0]", "upper = [1.0, 1.0, -2.0]"), "domain.upper", "must exceed lower"),
     "invalid_toml": (edited("center = [0.5, 0.0, 0.5]", "center = [0.5, 0.0, 0.5"), "<file>", "not valid TOML"),
     "duplicate_obstacle_names": (BASE + '\n[[obstacles]]\nname = "block"\nkind = "box"\ncenter = [-0.5, 0.5, 0.2]\nsize = [0.1, 0.1, 0.1]\n', "obstacles[1].name", "duplicate obstacle name 'block'"),
+    # a plane on an obstacle's edge (the old round rail's top line) or through it is no floor: the
+    # contact checks would measure every link "below" it and never see the obstacle as touched
+    "surface_on_an_edge": (BASE + '[[surfaces]]\nname = "edge"\npoint = [0.5, 0.2, 1.0]\nnormal = [0.0, 1.0, 1.0]\n',
+                           "surfaces[1].point", "lies on no face of an obstacle .* obstacle 'block' reaches 0.9899 m behind it"),
+    "surface_through_an_obstacle": (BASE + '[[surfaces]]\nname = "mid"\npoint = [0.0, 0.0, 0.5]\nnormal = [0.0, 0.0, 1.0]\n',
+                                    "surfaces[1].point", "obstacle 'block' reaches 0.5000 m behind it"),
     "zero_surface_normal": (edited("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 0.0]"), "surfaces[0].normal", "non-zero"),
     "obstacles_not_an_array": (BASE.replace('[[obstacles]]\nname = "block"\nkind = "box"\ncenter = [0.5, 0.0, 0.5]\nsize = [0.2, 0.4, 1.0]\n', "").replace('name = "test_room"', 'name = "test_room"\nobstacles = 3'), "obstacles", "array of tables"),
 }
