@@ -20,6 +20,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from . import ends
 from .knots import along
 from .frames import FEET, HANDS
 from .robot.soles import sole_frames
@@ -227,16 +228,15 @@ def min_clearance(model: pin.Model, shapes, obstacles, t: np.ndarray, q: np.ndar
 
 
 def ends_past(robot, scene, model: pin.Model, knots: PlanKnots) -> tuple[bool, bool]:
-    """(the base and both feet beyond every obstacle the torso's path crosses in x, both feet in
-    contact and loaded at the end)."""
+    """(the base and both feet where the motion must end (planner_core.ends: the scene's end box, or
+    beyond every obstacle the torso's path crosses in x), both feet in contact and loaded at the end)."""
     data = model.createData()
     pin.framesForwardKinematics(model, data, knots.q[0])
     x_start = data.oMf[robot.frame_ids["T"]].translation[0]
     pin.framesForwardKinematics(model, data, knots.q[-1])
     x_end = data.oMf[robot.frame_ids["T"]].translation[0]
-    crossed = [o for o in scene.obstacles if min(x_start, x_end) < o.vertices[:, 0].max() and o.vertices[:, 0].min() < max(x_start, x_end)]
-    beyond = max((o.vertices[:, 0].max() for o in crossed), default=-np.inf)
-    past = bool(knots.q[-1][0] > beyond and all(data.oMf[robot.frame_ids[f]].translation[0] > beyond for f in FEET))
+    feet = {f: data.oMf[robot.frame_ids[f]].translation.copy() for f in FEET}
+    past = ends.ends_past(scene, (float(x_start), float(x_end)), knots.q[-1][:3], feet)
     end = knots.t[-1]
     both = all(any(s["frame"] == f and s["t1"] >= end - TIME_TOL for s in knots.spans) and knots.force(f, -1)[2] > 0.0 for f in FEET)
     return past, bool(both)

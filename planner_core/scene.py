@@ -79,6 +79,18 @@ class Start:
 
 
 @dataclass(frozen=True, eq=False)
+class EndBox:
+    """An axis-aligned box (world m) where the robot's base and feet must end (planner_core.ends)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def contains(self, point) -> bool:
+        point = np.asarray(point, dtype=float)
+        return bool(np.all(point >= self.lower) and np.all(point <= self.upper))
+
+
+@dataclass(frozen=True, eq=False)
 class Scene:
     name: str
     description: str
@@ -89,6 +101,7 @@ class Scene:
     start: Start
     seeds: tuple[np.ndarray, ...]
     margin: float = 0.0
+    end: EndBox | None = None
     _inflated: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
@@ -155,7 +168,7 @@ def scene_from_table(table: dict, path: Path) -> Scene:
     anchors relative mesh paths."""
     path = Path(path)
     root = Fields(table, path)
-    root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds"})
+    root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds", "end"})
     domain = read_domain(root.table_of("domain"))
     obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles", MAX_OBSTACLES))
     surfaces = tuple(read_surface(fields) for fields in root.tables("surfaces", MAX_SURFACES))
@@ -170,6 +183,7 @@ def scene_from_table(table: dict, path: Path) -> Scene:
         surfaces=surfaces,
         start=read_start(root.table_of("start", {})),
         seeds=tuple(read_seed(fields) for fields in root.tables("seeds", MAX_SEEDS)),
+        end=read_end(root.table_of("end"), domain) if "end" in table else None,
     )
     check_start(scene, root)
     check_surfaces(scene, root)
@@ -276,6 +290,19 @@ def read_surface(fields: Fields) -> Surface:
         point=frozen_array(fields.vector("point", 3)),
         normal=frozen_array(normal / norm),
     )
+
+
+def read_end(fields: Fields, domain: Polytope) -> EndBox:
+    """The `[end]` box: `lower` < `upper` on every axis, overlapping the domain."""
+    fields.reject_unknown({"lower", "upper"})
+    lower, upper = fields.vector("lower", 3), fields.vector("upper", 3)
+    if np.any(upper <= lower):
+        raise fields.error("upper", f"must exceed lower on every axis (lower {lower.tolist()}, upper {upper.tolist()})")
+    d_lower, d_upper = domain.vertices.min(axis=0), domain.vertices.max(axis=0)
+    if np.any(upper <= d_lower) or np.any(lower >= d_upper):
+        raise fields.error("lower", f"the end box {lower.tolist()}..{upper.tolist()} lies outside the domain "
+                                    f"{d_lower.tolist()}..{d_upper.tolist()}")
+    return EndBox(frozen_array(lower), frozen_array(upper))
 
 
 def read_start(fields: Fields) -> Start:

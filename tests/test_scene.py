@@ -283,6 +283,10 @@ BAD_FILES = {
                            "surfaces[1].point", "lies on no face of an obstacle .* obstacle 'block' reaches 0.9899 m behind it"),
     "surface_through_an_obstacle": (BASE + '[[surfaces]]\nname = "mid"\npoint = [0.0, 0.0, 0.5]\nnormal = [0.0, 0.0, 1.0]\n',
                                     "surfaces[1].point", "obstacle 'block' reaches 0.5000 m behind it"),
+    "end_upper_below_lower": (BASE + "[end]\nlower = [0.7, -1.0, 0.0]\nupper = [0.7, 1.0, 2.0]\n", "end.upper", "must exceed lower on every axis"),
+    "end_outside_domain": (BASE + "[end]\nlower = [1.5, -1.0, 0.0]\nupper = [2.0, 1.0, 2.0]\n", "end.lower", "lies outside the domain"),
+    "unknown_end_field": (BASE + "[end]\nlower = [0.7, -1.0, 0.0]\nupper = [1.0, 1.0, 2.0]\nradius = 1\n", "end.radius", "unknown field"),
+    "end_wrong_length": (BASE + "[end]\nlower = [0.7, -1.0]\nupper = [1.0, 1.0, 2.0]\n", "end.lower", "expected 3 numbers, got 2"),
     "zero_surface_normal": (edited("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 0.0]"), "surfaces[0].normal", "non-zero"),
     "obstacles_not_an_array": (BASE.replace('[[obstacles]]\nname = "block"\nkind = "box"\ncenter = [0.5, 0.0, 0.5]\nsize = [0.2, 0.4, 1.0]\n', "").replace('name = "test_room"', 'name = "test_room"\nobstacles = 3'), "obstacles", "array of tables"),
 }

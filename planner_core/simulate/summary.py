@@ -1,7 +1,8 @@
 """A rollout's verdict and figures (DIR/summary.json).
 
 crossed: the rollout ran to the end without falling and, at its end, the base and both feet (their
-planned frames) are beyond every obstacle the torso's planned path crosses in x, the torso within
+planned frames) are where the motion must end (planner_core.ends: inside the environment's `[end]`
+box, or else beyond every obstacle the torso's planned path crosses in x), the torso within
 UPRIGHT_TILT of the plan's final torso orientation and the base within UPRIGHT_DROP of the plan's
 final height (the plans end in the pose the planner chose, which may lean: the packaged crossings
 end with the torso 14 to 46 degrees from vertical; `end_upright_tilt` gives that angle). Nothing
@@ -19,6 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..ends import ends_past, obstacles_beyond
 from ..sequence import FEET, HANDS
 
 UPRIGHT_TILT = 0.35   # rad (20 deg)
@@ -90,13 +92,6 @@ class Summary:
         ]
 
 
-def obstacles_beyond(scene, x_start: float, x_end: float) -> float:
-    """The largest x of the obstacles whose x extent overlaps [x_start, x_end] (-inf if none)."""
-    low, high = min(x_start, x_end), max(x_start, x_end)
-    crossed = [o for o in scene.obstacles if low < o.vertices[:, 0].max() and o.vertices[:, 0].min() < high]
-    return max((float(o.vertices[:, 0].max()) for o in crossed), default=-np.inf)
-
-
 def _slip(trace) -> dict:
     out = {}
     for frame in FEET + HANDS:
@@ -128,7 +123,7 @@ def summarise(rollout, plan, robot, scene) -> Summary:
     base_x = float(rollout.qpos[-1][0])
     tilt, upright, drop = float(trace.tilt[-1]), float(trace.upright[-1]), float(trace.drop[-1])
     finished = rollout.status == "finished" and rollout.fell is None
-    past = base_x > beyond and all(x > beyond for x in feet_x.values()) if torso[1] >= torso[0] else True
+    past = ends_past(scene, (torso[0], torso[1]), rollout.qpos[-1][:3], {f: trace.positions[f][-1] for f in FEET})
     crossed = bool(finished and past and tilt <= UPRIGHT_TILT and drop <= UPRIGHT_DROP)
     error = tracking_errors(trace)
     force_error, force_planned = {}, {}
