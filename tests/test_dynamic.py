@@ -80,6 +80,25 @@ def test_terminal_node_has_no_force_barriers(setup):
     assert all(np.allclose(forces[f"contact_{foot}"].f.vector, 0.0) for foot in ("LF", "RF"))
 
 
+def test_a_lifted_contact_is_at_rest_at_its_lift_off_knot(setup):
+    """The first knot after a contact ends carries that contact point's velocity cost (the last
+    contact step holds it to first order only), and no other knot does."""
+    from planner_core.dynamic.problem import build_problem
+
+    robot, scene, kin = setup
+    dp = build_problem(kin, robot, scene, OPTIONS)
+    times, contacts = kin.sequence.times, kin.planned.contacts
+    expected, found = set(), set()
+    for node, model in zip(dp.nodes, dp.problem.runningModels):
+        if node.kind != "running":
+            continue
+        names = set(model.differential.costs.costs["stack"].cost.names)
+        found |= {(node.t, n.rsplit("_", 1)[1]) for n in names if n.startswith("lift_off_velocity_")}
+        if node.segment > 0 and abs(node.t - times[node.segment]) < 1e-9:
+            expected |= {(node.t, f) for f in contacts[node.segment - 1] if f not in node.contacts}
+    assert expected and found == expected      # the synthetic step lifts a foot in segments 1 and 3
+
+
 def test_thread_count_reaches_the_problem(setup):
     """DynamicOptions.threads is Crocoddyl's node-loop thread count, 1 included (its default is one
     per core)."""
@@ -325,7 +344,7 @@ def test_warmup_scales_only_the_contact_barriers_and_restores_them(setup):
     dp = build(layout, [[] for _ in layout.nodes])
     xs0, us0 = ik_guess(dp, ik_configurations(layout))
     names = {name.rsplit("_", 1)[0] for _, name, _ in dp.contact_costs}
-    assert names == {"friction", "cop", "contact_velocity"}
+    assert names == {"friction", "cop", "contact_velocity", "lift_off_velocity"}
     built = [cost_weight(owner, name) for owner, name, _ in dp.contact_costs]
 
     def solve(**changes):

@@ -2,7 +2,8 @@
 
 Per running knot (weights in DynamicWeights): translation of every planned frame not in contact to its
 Bézier reference (by role: motion, fixed, knee, free), the orientation of swing feet and of the torso,
-posture and velocity regularisation, torques normalised by their limits; quadratic barriers on the
+posture and velocity regularisation, torques normalised by their limits, a contact point at rest at
+its lift-off knot (the first after its contact ends); quadratic barriers on the
 friction cone (μ per surface, cone axis = the surface normal, so a hand on a jamb has a horizontal
 cone), on the centre-of-pressure box of every foot, on joint position and velocity limits, on every
 frame not in contact staying in a box inside its IRIS region (region_boxes), and on coal distances to
@@ -160,6 +161,24 @@ def contact_costs(costs: NodeCosts, ctx: NodeContext, forces: bool = True) -> No
             costs.add(f"cop_{frame}", crocoddyl.ResidualModelContactCoPPosition(layout.state, fid, support, costs.nu),
                       w.cop * layout.weight_scale,
                       crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(support.lb, support.ub)), contact=True)
+
+
+def lift_off(costs: NodeCosts, ctx: NodeContext) -> None:
+    """At the first knot after a contact ends (its lift-off knot t1), that contact point's velocity at
+    rest, as in contact (weight contact_velocity): the last contact step holds it to first order only,
+    and a leg folding at speed there (4 rad/s at a knee) moved a sole 3-5 mm off its surface."""
+    layout, node = ctx.layout, ctx.node
+    j = node.segment
+    if node.kind != "running" or j == 0 or abs(node.t - float(layout.kin.sequence.times[j])) > 1e-9:
+        return
+    for frame in layout.kin.planned.contacts[j - 1]:
+        if frame in node.contacts or frame not in FEET + HANDS:
+            continue
+        velocity = crocoddyl.ResidualModelFrameVelocity(layout.state, layout.contact_ids[frame], pin.Motion.Zero(),
+                                                        pin.LOCAL_WORLD_ALIGNED, costs.nu)
+        weights = np.ones(6) if frame in FEET else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+        costs.add(f"lift_off_velocity_{frame}", velocity, layout.options.weights.contact_velocity,
+                  crocoddyl.ActivationModelWeightedQuad(weights), contact=True)
 
 
 def track_weight(ctx: NodeContext, frame: str, terminal: bool) -> float:

@@ -108,7 +108,7 @@ class DynamicWeights(Validated):
     velocity: float = number(1e2, doc="joint and base velocities (rad/s, m/s)", **WEIGHT)
     control: float = number(1e3, doc="torques normalised by their limits", **WEIGHT)
     friction: float = number(1e7, doc="barrier on the linearised friction cone (N, relative to body weight)", **WEIGHT)
-    contact_velocity: float = number(3e6, doc="contact points at rest while in contact (m/s, rad/s)", **WEIGHT)
+    contact_velocity: float = number(3e6, doc="contact points at rest while in contact and at their lift-off knot (m/s, rad/s)", **WEIGHT)
     cop: float = number(1e7, doc="barrier on the centre-of-pressure box (N, N·m, relative to body weight)", **WEIGHT)
     torque_limits: float = number(1e2, doc="barrier on |tau| (N·m) when the solver is fddp", **WEIGHT)
     joint_limits: float = number(1e5, doc="barrier on joint position and velocity limits (rad, rad/s)", **WEIGHT)

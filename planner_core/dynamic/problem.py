@@ -84,6 +84,7 @@ def node_model(ctx: NodeContext):
     families.palm_alignment(costs, ctx)
     families.limits(costs, ctx)
     families.contact_costs(costs, ctx, forces=not terminal)
+    families.lift_off(costs, ctx)
     if terminal:
         families.regularisation(costs, ctx, w.terminal_posture, w.terminal_velocity)
     else:
