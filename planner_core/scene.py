@@ -29,6 +29,8 @@ MIN_DOMAIN_EXTENT = 0.1
 #: Most obstacles, surfaces, seeds, and vertices of one polytope obstacle, in a file (each obstacle
 #: and seed costs IRIS time in every frame's regions).
 MAX_OBSTACLES, MAX_SURFACES, MAX_SEEDS, MAX_VERTICES = 200, 100, 50, 10_000
+#: Obstacle names taken by the simulation's own geoms (planner_core.simulate.model.FLOOR: its floor plane).
+RESERVED_OBSTACLE_NAMES = ("floor",)
 #: Largest mesh file read (bytes).
 MAX_MESH_BYTES = 64 << 20
 
@@ -173,6 +175,9 @@ def scene_from_table(table: dict, path: Path) -> Scene:
     obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles", MAX_OBSTACLES))
     surfaces = tuple(read_surface(fields) for fields in root.tables("surfaces", MAX_SURFACES))
     check_unique(path, "obstacles", [o.name for o in obstacles])
+    for i, obstacle in enumerate(obstacles):
+        if obstacle.name in RESERVED_OBSTACLE_NAMES:
+            raise SpecError(path, f"obstacles[{i}].name", f"the obstacle name {obstacle.name!r} is reserved (the simulation's floor plane)")
     check_unique(path, "surfaces", [s.name for s in surfaces])
     scene = Scene(
         name=root.string("name", path.stem, max_length=100),

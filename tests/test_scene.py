@@ -81,6 +81,13 @@ def test_high_step_rail_top_lies_on_the_rails_top_face():
     assert len(face) == 4 and np.ptp(face[:, 1]) == pytest.approx(0.0332, abs=1e-4)   # 3.3 cm wide
 
 
+def test_the_reserved_obstacle_names_are_the_simulations_geoms():
+    from planner_core.scene import RESERVED_OBSTACLE_NAMES
+    from planner_core.simulate.model import FLOOR
+
+    assert FLOOR in RESERVED_OBSTACLE_NAMES
+
+
 def test_packaged_names_are_the_files_present():
     assert sorted(p.stem for p in environments_dir().glob("*.toml")) == sorted(PACKAGED)
 
@@ -287,6 +294,7 @@ BAD_FILES = {
     "end_outside_domain": (BASE + "[end]\nlower = [1.5, -1.0, 0.0]\nupper = [2.0, 1.0, 2.0]\n", "end.lower", "lies outside the domain"),
     "unknown_end_field": (BASE + "[end]\nlower = [0.7, -1.0, 0.0]\nupper = [1.0, 1.0, 2.0]\nradius = 1\n", "end.radius", "unknown field"),
     "end_wrong_length": (BASE + "[end]\nlower = [0.7, -1.0]\nupper = [1.0, 1.0, 2.0]\n", "end.lower", "expected 3 numbers, got 2"),
+    "reserved_obstacle_name": (edited('name = "block"', 'name = "floor"'), "obstacles[0].name", "'floor' is reserved"),
     "zero_surface_normal": (edited("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 0.0]"), "surfaces[0].normal", "non-zero"),
     "obstacles_not_an_array": (BASE.replace('[[obstacles]]\nname = "block"\nkind = "box"\ncenter = [0.5, 0.0, 0.5]\nsize = [0.2, 0.4, 1.0]\n', "").replace('name = "test_room"', 'name = "test_room"\nobstacles = 3'), "obstacles", "array of tables"),
 }
