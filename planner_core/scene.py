@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from .errors import SpecError
 from .geometry import Polytope, frozen_array
 from .spec import Fields, read_bytes, read_toml, shown
+from .surfaces import surface_obstacle
 
 OBSTACLE_KINDS = ("box", "polytope", "mesh")
 #: Heights (m) above the start xy that must be free: the robot stands there.
@@ -28,6 +29,8 @@ MIN_DOMAIN_EXTENT = 0.1
 #: Most obstacles, surfaces, seeds, and vertices of one polytope obstacle, in a file (each obstacle
 #: and seed costs IRIS time in every frame's regions).
 MAX_OBSTACLES, MAX_SURFACES, MAX_SEEDS, MAX_VERTICES = 200, 100, 50, 10_000
+#: Obstacle names taken by the simulation's own geoms (planner_core.simulate.model.FLOOR: its floor plane).
+RESERVED_OBSTACLE_NAMES = ("floor",)
 #: Largest mesh file read (bytes).
 MAX_MESH_BYTES = 64 << 20
 
@@ -78,6 +81,18 @@ class Start:
 
 
 @dataclass(frozen=True, eq=False)
+class EndBox:
+    """An axis-aligned box (world m) where the robot's base and feet must end (planner_core.ends)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def contains(self, point) -> bool:
+        point = np.asarray(point, dtype=float)
+        return bool(np.all(point >= self.lower) and np.all(point <= self.upper))
+
+
+@dataclass(frozen=True, eq=False)
 class Scene:
     name: str
     description: str
@@ -88,6 +103,7 @@ class Scene:
     start: Start
     seeds: tuple[np.ndarray, ...]
     margin: float = 0.0
+    end: EndBox | None = None
     _inflated: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
@@ -154,11 +170,14 @@ def scene_from_table(table: dict, path: Path) -> Scene:
     anchors relative mesh paths."""
     path = Path(path)
     root = Fields(table, path)
-    root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds"})
+    root.reject_unknown({"name", "description", "domain", "obstacles", "surfaces", "start", "seeds", "end"})
     domain = read_domain(root.table_of("domain"))
     obstacles = tuple(read_obstacle(fields, path.parent) for fields in root.tables("obstacles", MAX_OBSTACLES))
     surfaces = tuple(read_surface(fields) for fields in root.tables("surfaces", MAX_SURFACES))
     check_unique(path, "obstacles", [o.name for o in obstacles])
+    for i, obstacle in enumerate(obstacles):
+        if obstacle.name in RESERVED_OBSTACLE_NAMES:
+            raise SpecError(path, f"obstacles[{i}].name", f"the obstacle name {obstacle.name!r} is reserved (the simulation's floor plane)")
     check_unique(path, "surfaces", [s.name for s in surfaces])
     scene = Scene(
         name=root.string("name", path.stem, max_length=100),
@@ -169,8 +188,10 @@ def scene_from_table(table: dict, path: Path) -> Scene:
         surfaces=surfaces,
         start=read_start(root.table_of("start", {})),
         seeds=tuple(read_seed(fields) for fields in root.tables("seeds", MAX_SEEDS)),
+        end=read_end(root.table_of("end"), domain) if "end" in table else None,
     )
     check_start(scene, root)
+    check_surfaces(scene, root)
     for i, seed in enumerate(scene.seeds):
         check_seed(scene, seed, where=path, field=f"seeds[{i}].point")
     return scene
@@ -276,6 +297,19 @@ def read_surface(fields: Fields) -> Surface:
     )
 
 
+def read_end(fields: Fields, domain: Polytope) -> EndBox:
+    """The `[end]` box: `lower` < `upper` on every axis, overlapping the domain."""
+    fields.reject_unknown({"lower", "upper"})
+    lower, upper = fields.vector("lower", 3), fields.vector("upper", 3)
+    if np.any(upper <= lower):
+        raise fields.error("upper", f"must exceed lower on every axis (lower {lower.tolist()}, upper {upper.tolist()})")
+    d_lower, d_upper = domain.vertices.min(axis=0), domain.vertices.max(axis=0)
+    if np.any(upper <= d_lower) or np.any(lower >= d_upper):
+        raise fields.error("lower", f"the end box {lower.tolist()}..{upper.tolist()} lies outside the domain "
+                                    f"{d_lower.tolist()}..{d_upper.tolist()}")
+    return EndBox(frozen_array(lower), frozen_array(upper))
+
+
 def read_start(fields: Fields) -> Start:
     fields.reject_unknown({"xy", "yaw"})
     return Start(xy=frozen_array(fields.vector("xy", 2, [0.0, 0.0])), yaw=fields.number("yaw", 0.0, within=(-10.0, 10.0)))
@@ -303,6 +337,31 @@ def check_start(scene: Scene, root: Fields) -> None:
                     root.where, "start.xy",
                     f"the robot's start {scene.start.xy.tolist()} is inside obstacle {obstacle.name!r}",
                 )
+
+
+#: How far (m) an obstacle may reach behind a surface on none of its faces (an unbounded floor): mesh
+#: obstacles resting on the ground have vertices a fraction of a millimetre below it.
+FLOOR_TOLERANCE = 1e-3
+
+
+def check_surfaces(scene: Scene, root: Fields) -> None:
+    """Every surface lies on a face of an obstacle (surfaces.surface_obstacle) or is an unbounded floor
+    that no obstacle reaches behind: a plane through an obstacle's edge or interior (a round rail's
+    top line) would be taken for a floor under everything, and its obstacle for one not touched."""
+    for i, surface in enumerate(scene.surfaces):
+        if surface_obstacle(scene, surface) is not None:
+            continue
+        behind = [(float(np.max(surface.distance(o.vertices))), -float(np.min(surface.distance(o.vertices))), o.name)
+                  for o in scene.obstacles]
+        behind = [b for b in behind if b[1] > FLOOR_TOLERANCE]
+        if behind:
+            _, depth, name = max(behind)   # the obstacle nearest the plane: the one it was meant to lie on
+            raise SpecError(
+                root.where, f"surfaces[{i}].point",
+                f"surface {surface.name!r} lies on no face of an obstacle (at least 3 vertices in its plane, "
+                f"the obstacle behind it), so it is an unbounded floor, but obstacle {name!r} reaches "
+                f"{depth:.4f} m behind it: put the surface on a face of the obstacle it belongs to",
+            )
 
 
 def check_seed(scene: Scene, seed: np.ndarray, where, field: str, what: str = "seed") -> None:
