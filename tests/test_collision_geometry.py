@@ -138,6 +138,18 @@ def test_hand_targets_put_the_patch_on_the_jamb(name):
         assert np.allclose(frame_target, contact.point + robot.hand_patches[hand].depth * surface.normal)
 
 
+def test_ergocub_knee_knocker_changes_at_most_two_contacts_at_once():
+    """ergoCub's sequence lets go of the left hand in a segment of its own: at no segment boundary do
+    three contacts change (before, at t = 9 s the right hand landed as the left hand let go and the
+    right foot lifted, and every slip of the dynamic plan fell there; docs/tuning.md)."""
+    robot, scene = _robot("ergocub"), load_scene("knee_knocker")
+    planned = plan_targets(load_sequence("environments/sequences/ergocub_knee_knocker.seq.toml", scene, robot), scene, robot)
+    changes = [set(before) ^ set(after) for before, after in zip(planned.contacts, planned.contacts[1:])]
+    assert max(len(c) for c in changes) <= 2, changes
+    lift = next(j for j, c in enumerate(changes) if "RF" in c)     # the right foot leaves the ground
+    assert changes[lift] == {"RF"} and "RH" in planned.contacts[lift + 1] and "LH" not in planned.contacts[lift]
+
+
 @pytest.mark.slow
 def test_g1_crossing_holds_the_jambs_with_its_hand_patches():
     """The G1 knee-knocker crossing (the dynamic stage, ~6-9 s on an idle 2-core machine): while a hand
