@@ -113,6 +113,7 @@ def test_a_bad_profile_option_names_the_file_and_the_field(tmp_path):
 def test_the_packaged_profiles_load_their_options(robot_path):
     ergocub = DynamicOptions.for_robot(load_robot("ergocub", search_path=robot_path))
     assert ergocub.collision.margin == 0.03 and ergocub.discretisation.dt == 0.07 and ergocub.weights.velocity == 50
+    assert ergocub.solver.method == "fddp"
     valkyrie = DynamicOptions.for_robot(load_robot("valkyrie", search_path=robot_path))
     assert set(valkyrie.model.locked_joints) == {"lowerNeckPitch", "neckYaw", "upperNeckPitch"}
     assert valkyrie.collision.samples == 2 and valkyrie.weights.joint_limits == 1e6
