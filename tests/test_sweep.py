@@ -178,8 +178,9 @@ def test_bad_parameter_is_a_spec_error_naming_the_field(tmp_path, parameter, fie
 
 def test_bad_value_is_refused_before_anything_runs(tmp_path):
     """A value the loaders refuse (a negative sill height) stops the sweep before Ray starts or a row
-    is written, naming the point and the environment's field."""
-    path = write_sweep(tmp_path, '[[parameters]]\nname = "h"\nvalues = [0.3, -0.1]\npath = "environment.obstacles.sill.size[2]"\n')
+    is written, naming the point and the environment's field. The first point is the base scene (its
+    sill 0.4 m high: another height, without moving the sill_top surface, is refused too)."""
+    path = write_sweep(tmp_path, '[[parameters]]\nname = "h"\nvalues = [0.4, -0.1]\npath = "environment.obstacles.sill.size[2]"\n')
     spec = load_sweep(path)
     out = tmp_path / "out"
     with pytest.raises(SpecError) as caught:
