@@ -228,8 +228,8 @@ class PlannedSequence:
 @dataclass(frozen=True, eq=False)
 class HandContact:
     """A hand target that holds a surface: `written`, the sequence's target (world m), and `point`, where
-    the hand's contact patch touches: `written` projected onto the surface's face, EDGE_MARGIN inside its
-    edges (planner_core.surfaces). The planned hand frame's target is `point` + patch depth × normal."""
+    the hand's contact patch touches: `written` projected onto the surface's face, the patch's
+    edge_margin inside its edges (planner_core.surfaces). The planned hand frame's target is `point` + patch depth × normal."""
 
     written: np.ndarray
     point: np.ndarray
@@ -269,7 +269,7 @@ def plan_targets(sequence: MotionSequence, scene: Scene, robot) -> PlannedSequen
                 surface_of[frame] = surface if holds else None
                 patch = robot.hand_patches.get(frame)
                 if holds and patch is not None:   # the patch onto the surface, the frame behind it
-                    point = project_onto_face(target, surface, face)
+                    point = project_onto_face(target, surface, face, patch.edge_margin)
                     segment_projected[frame] = HandContact(frozen_array(target), frozen_array(point))
                     target = point + patch.depth * np.asarray(surface.normal)
             segment_targets[frame] = target

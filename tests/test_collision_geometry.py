@@ -111,6 +111,31 @@ def test_projection_keeps_the_edge_margin_on_the_jamb_face():
     assert surface_face(scene, ground) is None
 
 
+def test_a_patch_edge_margin_sets_where_its_target_is_projected(tmp_path):
+    """A profile's `[contact_patches.HAND] edge_margin` (m) replaces EDGE_MARGIN for that hand's targets
+    on a held face; it keys no cache (the reach polytopes stay valid) and its range is checked."""
+    text = (Path(__file__).resolve().parents[1] / "robots" / "g1.toml").read_text()
+    assert text.count('[contact_patches.LH]\n') == 1
+    path = tmp_path / "g1.toml"
+    path.write_text(text.replace('[contact_patches.LH]\n', '[contact_patches.LH]\nedge_margin = 0.007\n'))
+    robot, default = load_robot(path), load_robot("g1")
+    assert robot.hand_patches["LH"].edge_margin == 0.007 and robot.hand_patches["RH"].edge_margin == EDGE_MARGIN
+    assert robot.source_digest == default.source_digest
+    scene = load_scene("knee_knocker")
+    table = {"robot": "g1", "environment": "knee_knocker",
+             "segments": [{"duration": 3.0, "motion": {"LH": [0.30, 0.33, 0.95], "RH": [0.30, -0.33, 0.95]}},
+                          {"duration": 3.0, "motion": {"LF": [0.1, 0.12, 0.0]}}]}
+    sequence = sequence_from_table(table, Path("edge.seq.toml"))
+    points = {hand: plan_targets(sequence, scene, r).hand_contacts[0]["LH"].point[0] for hand, r in (("edited", robot), ("g1", default))}
+    assert points == pytest.approx({"edited": 0.325 + 0.007, "g1": 0.325 + EDGE_MARGIN})   # the jamb's back face at x 0.325
+    assert plan_targets(sequence, scene, robot).hand_contacts[0]["RH"].point[0] == pytest.approx(0.325 + EDGE_MARGIN)
+    for bad in ("-0.01", "0.5", '"wide"'):
+        path.write_text(text.replace('[contact_patches.LH]\n', f'[contact_patches.LH]\nedge_margin = {bad}\n'))
+        with pytest.raises(SpecError) as error:
+            load_robot(path)
+        assert "edge_margin" in str(error.value)
+
+
 def test_a_hand_target_beside_the_jamb_face_does_not_hold_it():
     scene = load_scene("knee_knocker")
     surface = next(s for s in scene.surfaces if s.name == "left_jamb_inner")

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..spec import Fields
-from ..surfaces import plane_axes
+from ..surfaces import EDGE_MARGIN, plane_axes
 from ..frames import FEET, FRAMES, HANDS, KNEE_OF
 from .model import HandPatch, frame_positions, random_configurations
 
@@ -80,7 +80,7 @@ def knee_foot_lengths(root: Fields, model: pin.Model, frame_ids: dict[str, int],
 
 
 #: Keys of one `[contact_patches.HAND]` table.
-PATCH_KEYS = frozenset({"frame", "point", "normal"})
+PATCH_KEYS = frozenset({"frame", "point", "normal", "edge_margin"})
 #: Name of the frame added at each hand's contact patch (z axis: the patch's outward normal).
 PATCH_FRAME = "mcplan_patch_{}"
 #: How far (m) the planned hand frame may lie off its patch's normal line.
@@ -89,8 +89,9 @@ PATCH_AXIS_TOLERANCE = 1e-3
 
 def add_contact_patches(root: Fields, model: pin.Model, frames: dict[str, str],
                         clearance: dict[str, float]) -> dict[str, HandPatch]:
-    """`[contact_patches.LH] frame = FRAME, point = [m], normal = [unit]`: the point of a hand's real
-    surface that touches (in FRAME's coordinates) and its outward normal. A frame PATCH_FRAME is added
+    """`[contact_patches.LH] frame = FRAME, point = [m], normal = [unit], edge_margin = m (optional)`: the
+    point of a hand's real surface that touches (in FRAME's coordinates), its outward normal, and how far
+    from a held face's edges that point is placed (default surfaces.EDGE_MARGIN). A frame PATCH_FRAME is added
     there (z axis = the normal). The planned hand frame must lie on the normal line behind the patch,
     deeper than its clearance radius: standing at its clearance from a surface, the patch touches it."""
     table = root.table_of("contact_patches", {})
@@ -113,7 +114,8 @@ def add_contact_patches(root: Fields, model: pin.Model, frames: dict[str, str],
             raise fields.error("point", f"the planned frame {frames[hand]!r} is at {np.round(planned, 4).tolist()} m in the "
                                         f"patch frame (z = normal): it must lie on the patch's normal line (within "
                                         f"{1e3 * PATCH_AXIS_TOLERANCE:g} mm) deeper than its clearance {clearance[hand]} m")
-        patches[hand] = HandPatch(PATCH_FRAME.format(hand), depth)
+        margin = fields.number("edge_margin", EDGE_MARGIN, within=(0.0, 0.1))
+        patches[hand] = HandPatch(PATCH_FRAME.format(hand), depth, margin)
     return patches
 
 

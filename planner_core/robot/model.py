@@ -21,6 +21,7 @@ from ..errors import SpecError
 from ..frames import FEET
 from ..geometry import frozen_array
 from ..scene import Start
+from ..surfaces import EDGE_MARGIN
 
 
 @dataclass(frozen=True)
@@ -36,10 +37,12 @@ class ReachOptions:
 class HandPatch:
     """A hand's contact patch: `frame`, the model frame at the touching point of the hand's surface (its
     z axis the outward normal); `depth` (m), how far behind it, along the normal, the planned hand
-    frame lies (more than that frame's clearance radius)."""
+    frame lies (more than that frame's clearance radius); `edge_margin` (m), how far inside the edges of
+    a face it holds the patch's point is placed (surfaces.project_onto_face)."""
 
     frame: str
     depth: float
+    edge_margin: float = EDGE_MARGIN
 
 
 @dataclass(frozen=True, eq=False)

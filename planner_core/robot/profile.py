@@ -51,6 +51,9 @@ STANDING_KEYS = frozenset({"joints"})
 REACH_KEYS = frozenset({"samples", "planes", "seed"})
 #: Profile tables that no derived cache depends on: tuning them keeps the reach polytopes.
 NOT_DIGESTED = ("dynamic_weights", "dynamic_locked_joints", "dynamic_options")
+#: Keys of a `[contact_patches.HAND]` table that no derived cache depends on (where a held face's
+#: contact point goes, not the robot's reach).
+NOT_DIGESTED_PATCH_KEYS = ("edge_margin",)
 #: Clearance radii (m) outside this range are almost certainly a unit mistake.
 CLEARANCE_RANGE = (0.0, 0.5)
 #: Most reach-polytope samples and half-spaces a profile may ask for (the fit's time grows with both).
@@ -111,9 +114,13 @@ def load_robot(name_or_path: str | Path, search_path: SearchPath = None) -> Robo
 
 
 def source_digest(profile: Mapping, model_files: tuple[Path, ...]) -> str:
-    """SHA-256 of the parsed profile (without its comments and the tables in NOT_DIGESTED) and of the
-    model files' bytes."""
+    """SHA-256 of the parsed profile (without its comments, the tables in NOT_DIGESTED and the patch keys
+    in NOT_DIGESTED_PATCH_KEYS) and of the model files' bytes."""
     kept = {key: value for key, value in profile.items() if key not in NOT_DIGESTED}
+    if isinstance(kept.get("contact_patches"), Mapping):
+        kept["contact_patches"] = {hand: ({k: v for k, v in patch.items() if k not in NOT_DIGESTED_PATCH_KEYS}
+                                          if isinstance(patch, Mapping) else patch)
+                                   for hand, patch in kept["contact_patches"].items()}
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode())
     for item in model_files:
         digest.update(Path(item).read_bytes())
