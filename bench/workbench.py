@@ -245,6 +245,7 @@ def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool =
         if edit_count:
             out["edit_to_draw_ms"] = edits(wb, session, edit_count)
         if with_dynamic:
+            wb.dynamics.prewarm()                      # now, not PREWARM_DELAY_S after the plan
             if wb.dynamics.spare is not None:
                 wb.dynamics.spare.ready.wait(120.0)    # its preload must not overlap the script's solve
             script = script_solve(session)

@@ -83,3 +83,31 @@ def test_an_edit_marks_the_dynamic_result_stale_everywhere(workbench):
     assert not wb.dynamics.stale and wb.source.options[1] == "dynamic result"
     press(wb.json_button)
     assert "dynamic" in json.loads(wb.last_download[1])
+
+
+def test_the_spare_worker_waits_out_the_first_page_load(tmp_path):
+    """The first plan schedules the spare worker PREWARM_DELAY_S later (not at once: its imports would
+    share the cores with the page opening at the URL); closing the workbench cancels a scheduled one."""
+    from workbench.app import build_app
+    from workbench.dynamics_panel import PREWARM_DELAY_S
+    from workbench.files import Workspace
+    from workbench.session import Session
+
+    session = Session.open(str(KNEE_KNOCKER))
+    server = viser.ViserServer(host="127.0.0.1", port=0)
+    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan", workspace=Workspace.at(tmp_path))
+    try:
+        settle(wb)
+        assert PREWARM_DELAY_S >= 5.0
+        assert wb.dynamics.spare is None and wb.dynamics._prewarm_timer.is_alive()
+        wb.dynamics.schedule_prewarm(0.0)
+        wb.dynamics._prewarm_timer.join(30.0)
+        assert wb.dynamics.spare is not None and wb.dynamics.spare.ready.wait(60.0)
+        wb.dynamics.spare.stop()
+        wb.dynamics.spare = None
+        wb.dynamics.schedule_prewarm()
+    finally:
+        wb.close()
+        server.stop()
+    timer = wb.dynamics._prewarm_timer
+    assert timer.finished.is_set() and wb.dynamics.spare is None

@@ -145,7 +145,7 @@ class Workbench:
             self.view.draw_failed_leg(None)
             self.editor.flag(set(), set())
             if self.dynamics.needs_spare():
-                threading.Thread(target=self.dynamics.prewarm, name="mcplan-prewarm", daemon=True).start()
+                self.dynamics.schedule_prewarm()
         else:
             frames = result.violation_frames()
             self.view.highlight_error(frames)

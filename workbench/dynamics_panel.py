@@ -1,8 +1,10 @@
 """The Dynamics tab: run and cancel the dynamic stage in its worker process (workbench.jobs), its
 progress, a compact summary of the result with the full report in a collapsed folder, and the plots.
 
-A worker process is spawned ahead of the next job (`prewarm`, after the first plan and after every
-job) with the robot and scene loaded, so that Run starts solving at once.
+A worker process is spawned ahead of the next job with the robot and scene loaded, so that Run
+starts solving at once: PREWARM_DELAY_S after a plan that needs one (`schedule_prewarm`: its imports
+take a core for seconds, and the first page, opened at the URL, loads meanwhile), and at once after
+every job (`prewarm`). Run before the spare exists spawns its own worker.
 
 The result belongs to the kinematic plan it was solved from: `generation` is that plan's session
 generation. Any later edit makes the result stale (`stale`): the summary, the status and the export
@@ -25,6 +27,9 @@ from .host import PanelHost
 from .jobs import ACTIVE, DynamicJob, JobRequest, JobState, JobStatus, Worker, warm_key
 from .plots import Plots
 
+#: s between a plan that needs a spare worker and its spawn (docs/benchmarks.md, the first page load).
+PREWARM_DELAY_S = 10.0
+
 
 class DynamicsPanel:
     """The Dynamics tab's handles and the latest dynamic result (`result`, None until one is done)."""
@@ -41,6 +46,8 @@ class DynamicsPanel:
         self.cancel_requested_at = 0.0
         self.spare: Worker | None = None     # the worker the next job runs on
         self._spare_lock = threading.Lock()
+        self._prewarm_timer: threading.Timer | None = None
+        self._closed = False
         gui = host.server.gui
         self.run_button = gui.add_button("Run dynamics", icon="player-play", color="green")
         self.run_button.on_click(lambda _: self.on_run())
@@ -100,9 +107,20 @@ class DynamicsPanel:
             return
         request = self.request(result.plan)
         with self._spare_lock:
+            if self._closed:
+                return
             if self.spare is not None:
                 self.spare.stop()
             self.spare = Worker.spawn(self.target, request)
+
+    def schedule_prewarm(self, delay_s: float = PREWARM_DELAY_S) -> None:
+        """`prewarm` in `delay_s` s (replacing one already scheduled)."""
+        with self._spare_lock:
+            if self._prewarm_timer is not None:
+                self._prewarm_timer.cancel()
+            self._prewarm_timer = threading.Timer(delay_s, self.prewarm)
+            self._prewarm_timer.daemon = True
+            self._prewarm_timer.start()
 
     def take_spare(self) -> Worker | None:
         """The waiting worker if it suits the current robot and scene (else it is stopped)."""
@@ -117,6 +135,9 @@ class DynamicsPanel:
         if self.job is not None and self.job.running:
             self.job.cancel()
         with self._spare_lock:
+            self._closed = True
+            if self._prewarm_timer is not None:
+                self._prewarm_timer.cancel()
             if self.spare is not None:
                 self.spare.stop()
                 self.spare = None
