@@ -47,7 +47,7 @@ class Report:
     def table(self) -> str:
         lines = [f"{'check':<28}{'frame':<7}{'worst':>12}{'tolerance':>12}  result"]
         for c in self.checks:
-            verdict = f"FAIL {c.detail}".rstrip() if not c.passed else _verdict(c)
+            verdict = f"{'FAIL' if not c.passed else _verdict(c)} {c.detail if not c.passed or c.information else ''}".rstrip()
             lines.append(f"{c.name:<28}{c.frame:<7}{c.value:>12.3g}{c.tolerance:>12.3g}  {verdict}")
         return "\n".join(lines)
 

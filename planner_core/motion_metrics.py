@@ -27,6 +27,10 @@ from .robot.soles import sole_frames
 
 GRAVITY = 9.81
 TIME_TOL = 1e-9   # s: knots within this of a span's ends belong to it
+#: N: the least normal force at which a sole's centre of pressure (moment / f_n) is defined. Below it
+#: the ratio says nothing (2 N with a 1.9 N·m moment puts it 0.7 m out): the sole counts as unloaded
+#: (ContactFigures.unloaded) and its CoP is not taken.
+COP_MIN_FORCE = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +89,8 @@ class ContactFigures(NamedTuple):
     sole_tilt: float      # rad: sole normal from its surface normal
     hand_force: float = float("inf")   # N: least normal force of a hand in contact (not at the knot it lets go)
     hand_force_where: str = ""
+    unloaded: int = 0                  # knots of a sole in contact (not at its lift-off) below COP_MIN_FORCE
+    unloaded_where: str = ""           # the least loaded of them: frame, time, f_n and |moment| about the sole centre
 
 
 class _Contact(NamedTuple):
@@ -93,19 +99,22 @@ class _Contact(NamedTuple):
     point: np.ndarray     # the contact point (sole centre, hand frame), world (m)
     speed: float          # its speed (m/s)
     spin: float           # rad/s (feet)
-    cop: float            # m outside the sole (feet)
+    cop: float            # m outside the sole (feet; 0 where unloaded)
     height: float         # m (feet)
     tilt: float           # rad (feet)
+    normal_force: float = 0.0   # N along the sole's normal (feet)
+    moment: float = 0.0         # N·m: |tangential moment| about the sole centre (feet)
 
 
 def _foot(robot, data, sole, wrench, span, foot, cop_share: float = 1.0) -> _Contact:
-    """A foot in contact: the sole frame on the body that touches (soles.sole_frames)."""
+    """A foot in contact: the sole frame on the body that touches (soles.sole_frames); its CoP only
+    where it carries at least COP_MIN_FORCE."""
     oMs = data.oMi[sole.joint] * sole.placement
     point, R = oMs.translation, oMs.rotation
     moment = wrench[3:] - np.cross(point - data.oMf[robot.frame_ids[foot]].translation, wrench[:3])   # about the sole centre
     f_local, m_local = R.T @ wrench[:3], R.T @ moment
     cop = 0.0
-    if f_local[2] > 1e-6:
+    if f_local[2] >= COP_MIN_FORCE:
         cop_xy = np.array([-m_local[1], m_local[0]]) / f_local[2]
         cop = float(np.linalg.norm(np.maximum(0.0, np.abs(cop_xy) - cop_share * robot.sole_half_extents[foot])))
     oMi, local = data.oMi[sole.joint], data.v[sole.joint]    # the sole body's velocity, at the sole centre
@@ -114,7 +123,8 @@ def _foot(robot, data, sole, wrench, span, foot, cop_share: float = 1.0) -> _Con
     normal = np.asarray(span["normal"], dtype=float)
     return _Contact(point.copy(), float(np.linalg.norm(velocity)), float(np.linalg.norm(angular)), cop,
                     abs(float((point - np.asarray(span["point"], dtype=float)) @ normal)),
-                    float(np.arccos(np.clip(R[:, 2] @ normal, -1.0, 1.0))))
+                    float(np.arccos(np.clip(R[:, 2] @ normal, -1.0, 1.0))),
+                    float(f_local[2]), float(np.linalg.norm(m_local[:2])))
 
 
 def _hand(robot, model, data, hand) -> _Contact:
@@ -131,7 +141,7 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: f
     weight = robot.mass * GRAVITY
     worst = dict(friction=0.0, cop=0.0, slip=0.0, spin=0.0, free_force=0.0, sole_height=0.0, sole_tilt=0.0)
     drift, where, starts = 0.0, "", {}      # (frame, span t0) -> contact point at the span's first knot
-    hand = (float("inf"), "")
+    hand, unloaded = (float("inf"), ""), []     # unloaded: (f_n, where) of soles below COP_MIN_FORCE
     t = knots.t
     for k in range(len(t)):
         pin.forwardKinematics(model, data, knots.q[k], knots.v[k])
@@ -151,6 +161,8 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: f
                 hand = (fn, f"{frame} at t={t[k]:.2f} s")
             c = (_foot(robot, data, soles[frame], wrench, span, frame, cop_share) if frame in FEET
                  else _hand(robot, model, data, frame))
+            if frame in FEET and c.normal_force < COP_MIN_FORCE and not lifting:
+                unloaded.append((c.normal_force, f"{frame} at t={t[k]:.2f} s ({c.normal_force:.1f} N, {c.moment:.2f} N·m)"))
             for key, value in (("cop", c.cop), ("spin", c.spin), ("sole_height", c.height), ("sole_tilt", c.tilt)):
                 worst[key] = max(worst[key], value)
             moved = float(np.linalg.norm(c.point - starts.setdefault((frame, span["t0"]), c.point)))
@@ -158,7 +170,8 @@ def contact_figures(knots: PlanKnots, robot, model: pin.Model, friction_share: f
                 drift, where = moved, f"{frame} at t={t[k]:.2f} s"
             if not lifting:
                 worst["slip"] = max(worst["slip"], c.speed)
-    return ContactFigures(drift=drift, drift_where=where, hand_force=hand[0], hand_force_where=hand[1], **worst)
+    return ContactFigures(drift=drift, drift_where=where, hand_force=hand[0], hand_force_where=hand[1],
+                          unloaded=len(unloaded), unloaded_where=min(unloaded)[1] if unloaded else "", **worst)
 
 
 class JointFigures(NamedTuple):

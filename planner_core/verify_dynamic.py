@@ -112,7 +112,11 @@ def verify_dynamic(plan, robot, scene, target_tolerance: float = TOL_TARGET,
               "rad beyond a position limit"),
         Check("friction", c.friction <= TOL_FRICTION, c.friction, TOL_FRICTION,
               f"max(|f_t| - {FRICTION_SHARE:g} mu f_n, -f_n) / (m g), circular cone"),
-        Check("centre_of_pressure", c.cop <= TOL_COP, c.cop, TOL_COP, f"m outside {COP_SHARE:g} of the sole rectangle's half extents"),
+        Check("centre_of_pressure", c.cop <= TOL_COP, c.cop, TOL_COP, f"m outside {COP_SHARE:g} of the sole rectangle's half extents, "
+              f"soles carrying >= {metrics.COP_MIN_FORCE:g} N (below it the CoP is undefined: unloaded_soles)"),
+        Check("unloaded_soles", True, float(c.unloaded), float("nan"),
+              f"knots where a sole in contact (not at its lift-off) carries < {metrics.COP_MIN_FORCE:g} N, "
+              f"least loaded {c.unloaded_where or 'none'}", information=True),
         Check("hand_normal_force", c.hand_force >= HAND_MIN_FORCE, c.hand_force, HAND_MIN_FORCE,
               f"least normal force (N) of a holding hand, {c.hand_force_where or 'none'}"),
         Check("no_slip", c.slip <= TOL_SLIP, c.slip, TOL_SLIP,

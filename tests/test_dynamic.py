@@ -242,6 +242,31 @@ def test_verification_detects_tampering(setup, solved):
     assert not verify_dynamic(data, robot, scene).check("clearance").passed
 
 
+def test_a_sole_below_the_force_floor_is_unloaded_not_a_cop_figure(setup, solved):
+    """Below motion_metrics.COP_MIN_FORCE a sole's CoP (moment / f_n) is undefined: the CoP check leaves
+    that knot out and unloaded_soles reports it; the same moment on a loaded sole is a CoP figure."""
+    from planner_core.motion_metrics import COP_MIN_FORCE
+
+    robot, scene, _ = setup
+    plan, _ = solved
+    k = 5                                                   # t = 0.25 s, both feet down
+    assert verify_dynamic(plan, robot, scene).check("unloaded_soles").value == 0
+    for normal, unloaded in ((0.5 * COP_MIN_FORCE, True), (3.0 * COP_MIN_FORCE, False)):
+        data = plan.to_json_dict()
+        forces = np.array(data["forces"]["RF"])
+        forces[k] = [0.0, 0.0, normal, 0.0, 2.0, 0.0]      # 2 N·m about y: the CoP 0.2-1.3 m behind the sole centre
+        data["forces"]["RF"] = forces.tolist()
+        report = verify_dynamic(data, robot, scene)
+        cop, floor = report.check("centre_of_pressure"), report.check("unloaded_soles")
+        assert floor.information and floor.passed
+        if unloaded:
+            assert floor.value == 1 and f"RF at t={plan.t[k]:.2f} s ({normal:.1f} N" in floor.detail
+            assert cop.passed, cop.value
+        else:
+            assert floor.value == 0 and not cop.passed
+            assert cop.value > 0.05                         # 2 N·m / 9 N = 0.22 m against a 0.1 m half length
+
+
 def test_verification_detects_drift_and_tilted_soles(setup, solved):
     import pinocchio as pin
 
