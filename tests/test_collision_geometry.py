@@ -98,6 +98,29 @@ def test_patch_normals_face_sideways_when_standing(name):
         assert np.allclose(depth, -robot.hand_patches[hand].depth * M.rotation[:, 2], atol=1e-9)
 
 
+def test_talos_patch_is_the_outermost_face_of_its_gripper():
+    """Talos's patches (robots/talos.toml) lie on the flat side of the gripper's base: at the standing
+    pose no vertex of the gripper's visual meshes (every link the wrist carries) is beyond the patch's
+    plane by more than 0.1 mm, and the vertices within 1 mm of that plane surround the patch point by
+    at least 1.5 cm each way: the patch is on a face, not an edge or a corner."""
+    robot = _robot("talos")
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, robot.q0)
+    for hand, side in (("LH", "left"), ("RH", "right")):
+        patch = data.oMf[robot.contact_frame_id(hand)]
+        carried = {model.getJointId(f"arm_{side}_7_joint"), model.getJointId(f"gripper_{side}_joint")}
+        points = []
+        for item in robot.visual_model.geometryObjects:
+            local = mesh_points(item)
+            if item.parentJoint in carried and local is not None:
+                world = data.oMi[item.parentJoint] * item.placement
+                points.append((local @ world.rotation.T + world.translation - patch.translation) @ patch.rotation)   # patch frame, z = normal
+        points = np.vstack(points)
+        assert points[:, 2].max() <= 1e-4, (hand, points[:, 2].max())
+        face = points[points[:, 2] > -1e-3]
+        assert face[:, 0].min() < -0.015 < 0.015 < face[:, 0].max() and face[:, 1].min() < -0.015 < 0.015 < face[:, 1].max(), hand
+
+
 def test_projection_keeps_the_edge_margin_on_the_jamb_face():
     scene = load_scene("knee_knocker")
     surface = next(s for s in scene.surfaces if s.name == "left_jamb_inner")
@@ -124,7 +147,7 @@ def test_a_hand_target_beside_the_jamb_face_does_not_hold_it():
     assert planned.hand_contacts[0] == {} and "LH" not in planned.contacts[1]     # not projected onto the jamb
 
 
-@pytest.mark.parametrize("name", WITH_PATCHES)
+@pytest.mark.parametrize("name", WITH_PATCHES + ["talos"])
 def test_hand_targets_put_the_patch_on_the_jamb(name):
     robot, scene = _robot(name), load_scene("knee_knocker")
     sequence = load_sequence(f"environments/sequences/{name}_knee_knocker.seq.toml", scene, robot)
@@ -138,12 +161,13 @@ def test_hand_targets_put_the_patch_on_the_jamb(name):
         assert np.allclose(frame_target, contact.point + robot.hand_patches[hand].depth * surface.normal)
 
 
-def test_ergocub_knee_knocker_changes_at_most_two_contacts_at_once():
-    """ergoCub's sequence lets go of the left hand in a segment of its own: at no segment boundary do
-    three contacts change (before, at t = 9 s the right hand landed as the left hand let go and the
-    right foot lifted, and every slip of the dynamic plan fell there; docs/tuning.md)."""
-    robot, scene = _robot("ergocub"), load_scene("knee_knocker")
-    planned = plan_targets(load_sequence("environments/sequences/ergocub_knee_knocker.seq.toml", scene, robot), scene, robot)
+@pytest.mark.parametrize("name", ["ergocub", "talos"])
+def test_knee_knocker_changes_at_most_two_contacts_at_once(name):
+    """ergoCub's and Talos's sequences let go of the left hand in a segment of their own: at no segment
+    boundary do three contacts change (before, at t = 9 s the right hand landed as the left hand let go
+    and the right foot lifted, and every slip of ergoCub's dynamic plan fell there; docs/tuning.md)."""
+    robot, scene = _robot(name), load_scene("knee_knocker")
+    planned = plan_targets(load_sequence(f"environments/sequences/{name}_knee_knocker.seq.toml", scene, robot), scene, robot)
     changes = [set(before) ^ set(after) for before, after in zip(planned.contacts, planned.contacts[1:])]
     assert max(len(c) for c in changes) <= 2, changes
     lift = next(j for j, c in enumerate(changes) if "RF" in c)     # the right foot leaves the ground
