@@ -1,6 +1,7 @@
-"""Dynamic-stage benchmark: the knee-knocker crossing of G1, Valkyrie and ergoCub, one table per robot.
+"""Dynamic-stage benchmark: the knee-knocker crossing of G1, Valkyrie and ergoCub (and Talos on request),
+one table per robot.
 
-    python bench/dynamic.py [--robots g1 valkyrie ergocub] [--robot-path P]
+    python bench/dynamic.py [--robots g1 valkyrie ergocub talos] [--robot-path P]
                             [--guess static|ik|best] [--json out.json] [--synthetic]
                             [--option NAME=VALUE ...]
 
@@ -12,8 +13,8 @@ contact >= 1 cm from the obstacles; the visual meshes' hulls <= 5 mm inside an o
 force-carrying hand <= 1 cm from what it pushes on, its contact patch on the surface and facing it; a
 holding hand's normal force >= 5 N;
 base and both feet beyond the sill at the end, standing on both feet; contact frames within 3 cm of their
-Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub). Two rows go beyond the issue's list:
-contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0.05 rad of their surface)
+Bézier targets; wall time <= 10 s (G1, Valkyrie) or <= 20 s (ergoCub; Talos has none). Two rows go
+beyond the issue's list: contacts hold (drift <= 1 cm from where a contact began, soles within 1 cm and 0.05 rad of their surface)
 and every check of verify_dynamic. Before each robot's solve a fixed workload is timed (machine_reference_ms):
 wall / reference compares runs made in different windows of this shared machine.
 
@@ -126,7 +127,7 @@ def run(name: str, robot_path: str | None, overrides: dict, synthetic: bool, wor
          f"tilt {check('sole_tilt').value:.3f} rad"),
         ("every verify check", verification.passed,
          "all " + str(len(verification.checks)) if verification.passed else "failed: " + ", ".join(c.name for c in verification.failed)),
-        (f"wall <= {TIME_BAR[name]:.0f} s", wall <= TIME_BAR[name], f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f}; "
+        (f"wall <= {TIME_BAR[name]:.0f} s" if name in TIME_BAR else "wall (no bar)", wall <= TIME_BAR.get(name, math.inf), f"{wall:.2f} s (solve {r.solve_seconds:.2f}, build {r.build_seconds:.2f}; "
                                                                    f"machine reference {reference:.1f} ms, wall / reference {1e3 * wall / reference:.0f})"),
     ]
     print(f"\n{name}  ({'synthetic step' if synthetic else 'knee-knocker'}, {r.knots} knots, "
