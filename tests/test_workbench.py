@@ -599,29 +599,3 @@ def test_pickers_switch_sequence_environment_and_robot():
     finally:
         wb.close()
         server.stop()
-
-
-def test_the_world_waits_for_the_first_page(tmp_path):
-    """`mcplan serve`'s workbench (world_after_first_page): the panels, the status and the plan are
-    there before any page connects; the environment and the robot are drawn WORLD_DELAY_S after the
-    first page connects, once."""
-    session = Session.open(str(KNEE_KNOCKER))
-    server = viser.ViserServer(host="127.0.0.1", port=0)
-    wb = build_app(server, session, dynamic_target="dynamic_standin:quick_plan", workspace=Workspace.at(tmp_path),
-                   world_after_first_page=True)
-    try:
-        session.wait_for(0, PLAN_TIMEOUT_S)
-        assert "plan ok" in wb.status_text and wb.view.trajectory_handles
-        assert wb.view.robot_view is None
-        wb._on_connect(None)
-        deadline = time.perf_counter() + app.WORLD_DELAY_S + 30.0
-        while wb.view.robot_view is None and time.perf_counter() < deadline:
-            time.sleep(0.05)
-        robot_view = wb.view.robot_view
-        assert robot_view is not None and robot_view.handles and robot_view.q is not None
-        wb._on_connect(None)              # a second page: nothing redrawn
-        time.sleep(app.WORLD_DELAY_S + 0.5)
-        assert wb.view.robot_view is robot_view
-    finally:
-        wb.close()
-        server.stop()

@@ -47,8 +47,6 @@ EXPORT_NOTE_STALE = ("Plan JSON: the kinematic plan only. The dynamic result is 
 CONTROL_WIDTH = "large"
 #: Light intensities without an environment map (three.js units), chosen by eye on the screenshot.
 SKY_LIGHT, SUN_LIGHT = 1.6, 1.6
-#: s after the first page connects before the world is drawn (Workbench(world_after_first_page=True)).
-WORLD_DELAY_S = 1.0
 #: Gauss-Newton steps per redraw of the kinematic guide's pose (each warm-started from the last).
 GUIDE_IK_ITERATIONS = 6
 
@@ -57,11 +55,7 @@ class Workbench:
     """Server-side state shared by every connected tab."""
 
     def __init__(self, server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-                 workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET,
-                 world_after_first_page: bool = False):
-        """`world_after_first_page`: the environment's and the robot's meshes are drawn
-        WORLD_DELAY_S after the first page connects instead of now (`mcplan serve`: that page gets
-        the panels and the status first; see draw_world)."""
+                 workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET):
         self.server, self.session = server, session
         self.syncing = 0
         self.time = 0.0
@@ -119,29 +113,13 @@ class Workbench:
         self._player.start()
         # A page that connects is sent the messages in the order they were made, and applies a batch
         # of GUI-only messages at once but scene messages in its render loop: the GUI and the status
-        # first, then the plan; the environment and the robot's meshes last (draw_world).
+        # first, then the plan, the environment and the robot's meshes.
         if session.result is not None:  # planned before we subscribed
             self.on_plan(session.result)
         server.scene.set_up_direction("+z")
-        if world_after_first_page:
-            self._first_page = threading.Event()
-            server.on_client_connect(self._on_connect)
-        else:
-            self.draw_world()
-
-    def draw_world(self) -> None:
-        """The environment and the robot's meshes: most of what a page draws, and what keeps its first
-        frames busy under software WebGL (docs/benchmarks.md, the first page load)."""
-        self.view.draw_environment(self.session.scene)
-        self.view.set_robot(self.session.robot)
+        self.view.draw_environment(session.scene)
+        self.view.set_robot(session.robot)
         self.show_time()
-
-    def _on_connect(self, _client) -> None:
-        if not self._first_page.is_set():
-            self._first_page.set()
-            timer = threading.Timer(WORLD_DELAY_S, self.draw_world)
-            timer.daemon = True
-            timer.start()
 
     # -- status -------------------------------------------------------------------------------
     def set_status(self, text: str, error: bool = False) -> None:
@@ -203,11 +181,13 @@ class Workbench:
     def on_inputs_changed(self) -> None:
         """Robot or environment replaced: redraw the static scene and the robot."""
         self.view.clear_environment()
+        self.view.draw_environment(self.session.scene)
+        self.view.set_robot(self.session.robot)
         self.reach = self._reach()
         self.dynamics.clear()
         self.simulation.clear()
         self.mark_dynamic()
-        self.draw_world()
+        self.show_time()
 
     def switch_inputs(self, sequence: MotionSequence) -> None:
         self.set_status("loading…")
@@ -351,8 +331,7 @@ class Workbench:
 
 
 def build_app(server: viser.ViserServer, session: Session, dynamic_target: str = DEFAULT_TARGET,
-              workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET,
-              world_after_first_page: bool = False) -> Workbench:
+              workspace: Workspace | None = None, simulate_target: str = SIMULATE_TARGET) -> Workbench:
     """Populate `server` with the workbench for `session`; returns the shared state. Files open and
     save in `workspace` (default: the current directory)."""
     # three-quarter view from behind-left of the start, looking at the door
@@ -366,5 +345,4 @@ def build_app(server: viser.ViserServer, session: Session, dynamic_target: str =
     server.scene.configure_default_lights(True, cast_shadow=False)
     server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(110, 110, 120), intensity=SKY_LIGHT)
     server.scene.add_light_directional("/lights/sun", intensity=SUN_LIGHT, position=(-2.0, -3.0, 4.0))
-    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace, simulate_target=simulate_target,
-                     world_after_first_page=world_after_first_page)
+    return Workbench(server, session, dynamic_target=dynamic_target, workspace=workspace, simulate_target=simulate_target)

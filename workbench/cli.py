@@ -76,7 +76,7 @@ def serve(sequence: str | None = None, robot: str | None = None, env: str | None
     workspace = Workspace.at(workdir)
     session = Session.open(sequence, robot=robot, env=env, robot_path=robot_path)
     running = start_server(host, port, new_token() if token else None)
-    workbench = build_app(running.server, session, workspace=workspace, world_after_first_page=True)
+    workbench = build_app(running.server, session, workspace=workspace)
 
     def ready() -> None:
         # the first plan is computed and drawn before the URL is printed: a page that connects gets it at once
