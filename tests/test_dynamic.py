@@ -409,6 +409,38 @@ def test_plateau_stops_where_the_cost_no_longer_falls():
         DynamicOptions().updated({"solver.plateau_window": -1})
 
 
+def test_largest_step_drops_only_the_longer_steps(setup):
+    """solver.largest_step cuts the line search's list from above: the accepted steps stay below it,
+    and where the full list never accepted a longer step, the iterates are the same."""
+    from planner_core.dynamic.initial import ik_configurations, ik_guess
+    from planner_core.dynamic.layout import make_layout
+    from planner_core.dynamic.problem import build
+    from planner_core.dynamic.solve import run_solver, solver_of, step_lengths
+
+    assert step_lengths(1.0) == [2.0 ** -i for i in range(10)] and step_lengths(0.3) == step_lengths(0.25)
+    robot, scene, kin = setup
+    layout = make_layout(kin, robot, scene, OPTIONS, "boxfddp")
+    dp = build(layout, [[] for _ in layout.nodes])
+    xs0, us0 = ik_guess(dp, ik_configurations(layout))
+
+    def solve(largest):
+        steps = []
+        options = replace(OPTIONS.solver, max_iterations=4, relative_stop=0.0, largest_step=largest)
+        outcome = run_solver(dp, xs0, us0, options, progress=lambda *_: steps.append(solver_of(dp).stepLength))
+        assert list(solver_of(dp).alphas) == step_lengths(largest)
+        return outcome, steps
+
+    full, steps = solve(1.0)
+    longest = max(steps)
+    assert longest < 1.0              # 0.25, then 0.5 three times here: the cut list differs from the full one
+    cut, cut_steps = solve(longest)
+    assert cut_steps == steps and [h[1] for h in cut.history] == pytest.approx([h[1] for h in full.history], rel=1e-9)
+    shorter, shorter_steps = solve(longest / 2)
+    assert max(shorter_steps) <= longest / 2
+    with pytest.raises(SpecError, match="solver.largest_step"):
+        DynamicOptions().updated({"solver.largest_step": 0.0})
+
+
 def test_pair_refinement_adds_the_pairs_near_the_solution(setup):
     """Started with no collision pairs at all, the refinement re-chooses them at the warm-up's iterate
     and continues: the final problem has a barrier on every pair within the activation distance there."""

@@ -222,6 +222,7 @@ class SolverOptions(Validated):
     plateau_window: int = number(10, 0, 1000, "also stop when the cost fell by less than relative_stop × cost over this many iterations (0: off)", integer=True)
     warmup_scale: float = number(1e-3, 0.0, 1.0, "friction, CoP and contact-velocity weights × this in the first solve (1: no warm-up)", open_low=True)
     warmup_relative_stop: float = number(5e-2, 0.0, 1.0, "relative_stop of the warm-up", open_high=True)
+    largest_step: float = number(1.0, 2.0 ** -9, 1.0, "longest step length the line search tries (then halves, down to 2^-9 as Crocoddyl's)")
 
 
 #: The groups of DynamicOptions: name -> class.

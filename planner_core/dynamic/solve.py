@@ -129,6 +129,13 @@ def solver_of(dp):
     return dp.fddp
 
 
+def step_lengths(largest: float) -> list[float]:
+    """The line search's step lengths: Crocoddyl's (1, 1/2, ..., 2^-9) from `largest` down. The
+    search accepts the first that passes, so dropping steps that never pass leaves every iterate as
+    it was and saves their rollouts (a pair of them on two threads, _riccati.cpp)."""
+    return [2.0 ** -i for i in range(10) if 2.0 ** -i <= largest]
+
+
 def run_solver(dp, xs0, us0, options: SolverOptions, progress: Progress | None = None, cancel=None,
                deadline: float | None = None, offset: int = 0) -> SolveOutcome:
     """Solve `dp.problem` with the solver it was built for, from (xs0, us0), within
@@ -140,6 +147,7 @@ def run_solver(dp, xs0, us0, options: SolverOptions, progress: Progress | None =
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
     solver.th_stop = options.stop_threshold
+    solver.alphas = step_lengths(options.largest_step)
     solver.reg_incFactor = options.regularisation_growth
     monitor = _Monitor(progress, cancel, deadline, offset, options.relative_stop, options.plateau_window)
     solver.setCallbacks([monitor])
