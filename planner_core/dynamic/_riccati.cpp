@@ -143,6 +143,10 @@ class HostRiccati : public Solver {
  public:
   explicit HostRiccati(std::shared_ptr<ShootingProblem> problem) : Solver(problem) {}
 
+  // The line search's step lengths, longest first (solve.step_lengths), set without the warning that
+  // SolverDDP::set_alphas prints when the first is not 1
+  void set_step_lengths(const std::vector<double>& steps) { this->alphas_ = steps; }
+
   // Q_t = l_t + V_{t+1} o f_t, linearised: the products F^T V' F and F^T V' with V' = V_{t+1}
   void computeActionValueFunction(const std::size_t t, const std::shared_ptr<ActionModelAbstract>& model,
                                   const std::shared_ptr<ActionDataAbstract>& data) override {
@@ -468,6 +472,8 @@ void bind(const char* name, const char* doc) {
            (bp::arg("self"), bp::arg("init_xs") = bp::list(), bp::arg("init_us") = bp::list(), bp::arg("maxiter") = 100,
             bp::arg("is_feasible") = false, bp::arg("init_reg") = NAN),
            "Crocoddyl's solve, with the line search in pairs when the problem's nthreads >= 2 (see _riccati.cpp).")
+      .def("set_step_lengths", &Solver::set_step_lengths, bp::args("self", "steps"),
+           "The line search's step lengths, longest first, each in (0, 1] (alphas, without Crocoddyl's warning).")
       .add_property("paired_line_searches", &Solver::get_paired_searches,
                     "Of the last solve's iterations, those whose line search tried the step lengths in pairs.")
       .add_property("twin_ready", &Solver::get_twin_ready,

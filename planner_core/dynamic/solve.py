@@ -147,7 +147,7 @@ def run_solver(dp, xs0, us0, options: SolverOptions, progress: Progress | None =
         # the box QP of every node is infeasible when the guess itself lies outside the torque box
         us0 = [np.clip(u, m.u_lb, m.u_ub) if len(u) else u for u, m in zip(us0, dp.problem.runningModels)]
     solver.th_stop = options.stop_threshold
-    solver.alphas = step_lengths(options.largest_step)
+    solver.set_step_lengths(step_lengths(options.largest_step))
     solver.reg_incFactor = options.regularisation_growth
     monitor = _Monitor(progress, cancel, deadline, offset, options.relative_stop, options.plateau_window)
     solver.setCallbacks([monitor])
