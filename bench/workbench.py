@@ -1,6 +1,7 @@
 """Workbench latency bench (prints JSON), on the G1 knee-knocker.
 
     python bench/workbench.py [--edits 8] [--skip-first-plan] [--skip-dynamic] [--json out.json]
+                              [--chromium-args "--no-sandbox ..."]
 
 first_plan: `mcplan serve` in a subprocess (it prints its URL once the first plan is computed and
 drawn); from that line to the GUI's tabs, then to the first plan's status ("plan ok"), shown in a
@@ -96,14 +97,14 @@ while True:
 """
 
 
-def first_plan() -> dict:
+def first_plan(chromium_args: list[str] = CHROMIUM_ARGS) -> dict:
     """`mcplan serve` started; seconds from its URL line to "plan ok" in the page; the same for a
-    bare viser server (no scene, one text line) in the same browser."""
+    bare viser server (no scene, one text line) in the same browser (launched with `chromium_args`)."""
     from playwright.sync_api import sync_playwright
 
     port = 8700 + os.getpid() % 200
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)   # open before, as a user's is
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=chromium_args)   # open before, as a user's is
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.add_init_script(COUNT_DRAWS)
@@ -228,7 +229,8 @@ def workbench_job(wb, cold: bool, slider_moves: int = 0) -> dict:
             "callbacks_ms_max": round(max(wb.callback_ms), 1) if wb.callback_ms else None}
 
 
-def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool = True) -> dict:
+def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool = True,
+         chromium_args: list[str] = CHROMIUM_ARGS) -> dict:
     import viser
 
     from workbench.app import build_app
@@ -236,7 +238,8 @@ def main(edit_count: int = 8, with_first_plan: bool = True, with_dynamic: bool =
 
     out = {"sequence": SEQUENCE, "load_at_start": load()}
     if with_first_plan:
-        out["first_plan"] = first_plan()
+        out["chromium_args"] = chromium_args
+        out["first_plan"] = first_plan(chromium_args)
     session = Session.open(str(packaged_sequences()[SEQUENCE]))
     server = viser.ViserServer(host="127.0.0.1", port=0)
     wb = build_app(server, session)
@@ -269,8 +272,10 @@ if __name__ == "__main__":
     parser.add_argument("--skip-first-plan", action="store_true")
     parser.add_argument("--skip-dynamic", action="store_true")
     parser.add_argument("--json", default=None)
+    parser.add_argument("--chromium-args", default=" ".join(CHROMIUM_ARGS),
+                        help="the browser's flags, one string (default: %(default)s)")
     args = parser.parse_args()
-    result = main(args.edits, not args.skip_first_plan, not args.skip_dynamic)
+    result = main(args.edits, not args.skip_first_plan, not args.skip_dynamic, args.chromium_args.split())
     text = json.dumps(result, indent=1)
     print(text)
     if args.json:
